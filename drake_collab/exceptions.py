@@ -1,0 +1,68 @@
+"""One exception hierarchy for the whole toolkit.
+
+Every error the toolkit raises on purpose derives from :class:`DrakeCollabError`,
+so a caller can catch ours without catching everything. Most also derive from
+the matching built-in (``ValueError``, ``FileNotFoundError``) so that generic
+handlers keep working.
+"""
+
+from __future__ import annotations
+
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
+
+__all__ = [
+    "DrakeCollabError",
+    "InvalidInputError",
+    "RobotModelError",
+    "FrameNotFoundError",
+    "DataFormatError",
+    "GapTooLongError",
+    "NotFittedError",
+    "ConfigError",
+]
+
+
+class DrakeCollabError(Exception):
+    """Base class of every error raised by drake_collab."""
+
+
+class InvalidInputError(DrakeCollabError, ValueError):
+    """An argument has the wrong shape, length, type or a non-finite value."""
+
+
+class RobotModelError(DrakeCollabError, ValueError):
+    """A robot model cannot be loaded or used: unknown name, unfinalized plant, ..."""
+
+
+class FrameNotFoundError(RobotModelError):
+    """A frame named by the caller does not exist in the plant."""
+
+
+class DataFormatError(InvalidInputError):
+    """A data file (or array) does not have the expected content.
+
+    ``path`` and ``row`` (1-based line in the file, when known) say where.
+    """
+
+    def __init__(self, message: str, *, path=None, row: int | None = None):
+        where = []
+        if path is not None:
+            where.append(str(path))
+        if row is not None:
+            where.append(f"row {row}")
+        prefix = (", ".join(where) + ": ") if where else ""
+        super().__init__(prefix + message)
+        self.path = path
+        self.row = row
+
+
+class GapTooLongError(DataFormatError):
+    """A recording has an occlusion gap longer than the caller allows."""
+
+
+class NotFittedError(DrakeCollabError, _SklearnNotFittedError):
+    """An estimator was used before ``fit``."""
+
+
+class ConfigError(InvalidInputError):
+    """A configuration (dataclass or YAML scenario) has an invalid value."""

@@ -1,0 +1,400 @@
+"""Inverse kinematics on Drake's ``InverseKinematics``, per pose and per trajectory.
+
+Two modes:
+
+* ``"constrained"``: the end effector must lie in a box of ±``position_tolerance``
+  [m] around the target and within ``orientation_tolerance`` [rad] of its
+  orientation; joint limits hold. A solve that fails is re-seeded from random
+  postures within the limits (``attempts`` times, seeded) and then falls back
+  to the soft solve, flagged as failed.
+* ``"soft"``: position and orientation errors are costs, joint limits are
+  bounds; it always returns the nearest reachable pose. The placement cost
+  uses this mode.
+
+Both add a small quadratic cost towards the robot's rest posture, which picks
+one answer out of the redundant arm's self-motion. Reported errors are always
+measured by forward kinematics of the returned q, never taken from the solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+from drake_collab.exceptions import ConfigError, InvalidInputError
+from drake_collab.robot import Robot
+
+__all__ = [
+    "IkConfig",
+    "IkResult",
+    "TrajectoryIkResult",
+    "solve_ik",
+    "solve_trajectory_ik",
+    "rotation_angle",
+]
+
+_MODES = ("constrained", "soft")
+_SOLVERS = ("auto", "snopt", "ipopt")
+# Slack on the success test for the solver's own feasibility tolerance.
+_SUCCESS_SLACK = 1e-7
+
+
+@dataclass
+class IkConfig:
+    """Settings of one inverse-kinematics solve (loadable with ``yaml_load_typed``).
+
+    Attributes:
+        mode: ``"constrained"`` or ``"soft"`` (see the module docstring).
+        position_tolerance: half-width [m] of the position box (constrained), and
+            the per-axis error under which a frame counts as reached (both modes).
+        orientation_tolerance: angle [rad] of the orientation constraint and of
+            the success test.
+        position_weight: soft mode, weight [1/m²] of the squared position error.
+        orientation_weight: soft mode, weight [1/rad²] of the squared angle error
+            (Drake's cost c·(1 − cos θ) with c = 2·weight, ≈ weight·θ² for small θ).
+        rest_posture_weight: weight [1/rad²] of ‖q − q_rest‖² (both modes).
+        solver: ``"snopt"``, ``"ipopt"`` or ``"auto"`` (SNOPT where available).
+        max_iterations: solver iteration limit (SNOPT major iterations, IPOPT max_iter).
+        solver_tolerance: the solver's optimality and feasibility tolerance.
+        position_only: ignore target orientations.
+        attempts: random re-seeds after a failed constrained solve.
+        seed: seed of those re-seeds.
+    """
+
+    mode: str = "constrained"
+    position_tolerance: float = 1e-4
+    orientation_tolerance: float = 1e-3
+    position_weight: float = 100.0
+    orientation_weight: float = 1.0
+    rest_posture_weight: float = 1e-4
+    solver: str = "auto"
+    max_iterations: int = 500
+    solver_tolerance: float = 1e-7
+    position_only: bool = False
+    attempts: int = 20
+    seed: int = 0
+
+    def validate(self) -> IkConfig:
+        """Raise ``ConfigError`` on an invalid setting; return self."""
+        if self.mode not in _MODES:
+            raise ConfigError(f"IkConfig.mode must be one of {_MODES}, got {self.mode!r}")
+        if self.solver not in _SOLVERS:
+            raise ConfigError(f"IkConfig.solver must be one of {_SOLVERS}, got {self.solver!r}")
+        for name in ("position_tolerance", "orientation_tolerance", "solver_tolerance"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"IkConfig.{name} must be > 0, got {value!r}")
+        for name in ("position_weight", "orientation_weight", "rest_posture_weight"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"IkConfig.{name} must be >= 0, got {value!r}")
+        if self.max_iterations < 1 or self.attempts < 0:
+            raise ConfigError("IkConfig.max_iterations must be >= 1 and attempts >= 0")
+        return self
+
+
+@dataclass
+class IkResult:
+    """One solve: q [rad], whether the target was reached, FK-measured errors."""
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    orientation_error: float
+    solver: str
+
+
+@dataclass
+class TrajectoryIkResult:
+    """Per-frame answers of :func:`solve_trajectory_ik`.
+
+    Attributes:
+        q: (N, n) joint positions [rad].
+        success: (N,) target reached within tolerance (measured by FK).
+        position_error: (N,) ‖p_target − p_FK‖ [m].
+        orientation_error: (N,) geodesic angle [rad]; NaN where no orientation was asked.
+        reached_positions: (N, 3) p_WE by FK [m].
+        reached_quaternions: (N, 4) (w, x, y, z) of R_WE by FK.
+        fallback: (N,) the constrained solve failed and the soft answer is reported
+            (its ``success`` is still FK's verdict on that answer).
+        solver: the solver's name.
+    """
+
+    q: np.ndarray
+    success: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    reached_positions: np.ndarray
+    reached_quaternions: np.ndarray
+    fallback: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    solver: str = ""
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.q.shape[0])
+
+
+def rotation_angle(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
+    """Geodesic angle [rad] between two rotations, accurate near 0 and π."""
+    R = R_a.inverse().multiply(R_b).matrix()
+    # atan2 of (|skew part|, trace part) keeps precision where acos would not.
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    c = 0.5 * (np.trace(R) - 1.0)
+    return float(np.arctan2(s, c))
+
+
+class _Solver:
+    """The chosen Drake solver with its options, made once per call."""
+
+    def __init__(self, config: IkConfig):
+        snopt = SnoptSolver()
+        if config.solver == "snopt" or (config.solver == "auto" and snopt.available()):
+            if not (snopt.available() and snopt.enabled()):
+                raise ConfigError("SNOPT is not available in this Drake build; use solver='ipopt'")
+            self.solver = snopt
+            self.name = "SNOPT"
+            opts = SolverOptions()
+            sid = snopt.solver_id()
+            opts.SetOption(sid, "Major iterations limit", int(config.max_iterations))
+            opts.SetOption(sid, "Major optimality tolerance", float(config.solver_tolerance))
+            opts.SetOption(sid, "Major feasibility tolerance", float(config.solver_tolerance))
+        else:
+            ipopt = IpoptSolver()
+            if not ipopt.available():
+                raise ConfigError("neither SNOPT nor IPOPT is available in this Drake build")
+            self.solver = ipopt
+            self.name = "IPOPT"
+            opts = SolverOptions()
+            sid = ipopt.solver_id()
+            opts.SetOption(sid, "tol", float(config.solver_tolerance))
+            opts.SetOption(sid, "constr_viol_tol", float(config.solver_tolerance))
+            opts.SetOption(sid, "max_iter", int(config.max_iterations))
+            opts.SetOption(sid, "print_level", 0)
+        self.options = opts
+
+
+def _as_target(X_WE_target) -> tuple[np.ndarray, RotationMatrix | None]:
+    if isinstance(X_WE_target, RigidTransform):
+        return X_WE_target.translation().copy(), X_WE_target.rotation()
+    p = np.asarray(X_WE_target, dtype=float)
+    if p.shape != (3,):
+        raise InvalidInputError(
+            f"target must be a RigidTransform X_WE or a position (3,) [m], got shape {p.shape}"
+        )
+    return p, None
+
+
+class _FrameSolver:
+    """Builds and solves one frame's ``InverseKinematics`` program."""
+
+    def __init__(self, robot: Robot, config: IkConfig):
+        self.robot = robot
+        self.config = config
+        self.solver = _Solver(config)
+        self.q_context = robot.plant.GetPositions(robot.context).copy()
+        others = np.ones(robot.plant.num_positions(), dtype=bool)
+        others[robot.position_indices] = False
+        self.other_indices = np.flatnonzero(others)
+        self.rng = np.random.default_rng(config.seed)
+
+    def _program(self, p_target, R_target, mode):
+        robot, cfg = self.robot, self.config
+        plant = robot.plant
+        ik = InverseKinematics(plant, robot.context, with_joint_limits=True)
+        q_vars = ik.q()
+        prog = ik.prog()
+        if len(self.other_indices):
+            # Everything that is not the robot stays where the context has it.
+            values = self.q_context[self.other_indices]
+            prog.AddBoundingBoxConstraint(values, values, q_vars[self.other_indices])
+        ee, world = robot.end_effector_frame, plant.world_frame()
+        if mode == "constrained":
+            # Solve inside a slightly smaller region than the user's so that an
+            # answer at the constraint boundary, within the solver's own
+            # feasibility tolerance, still passes the exact FK test. The angle
+            # needs a relative margin: Drake constrains cos θ, and near θ = 0 a
+            # small violation of cos θ is a large one of θ.
+            tol = max(cfg.position_tolerance - 10 * cfg.solver_tolerance,
+                      0.5 * cfg.position_tolerance)
+            ik.AddPositionConstraint(ee, np.zeros(3), world, p_target - tol, p_target + tol)
+            if R_target is not None:
+                ik.AddOrientationConstraint(
+                    world, R_target, ee, RotationMatrix(), 0.8 * cfg.orientation_tolerance
+                )
+        else:
+            ik.AddPositionCost(world, p_target, ee, np.zeros(3), cfg.position_weight * np.eye(3))
+            if R_target is not None and cfg.orientation_weight > 0:
+                ik.AddOrientationCost(
+                    world, R_target, ee, RotationMatrix(), 2.0 * cfg.orientation_weight
+                )
+        if cfg.rest_posture_weight > 0:
+            n = robot.num_joints
+            prog.AddQuadraticErrorCost(
+                cfg.rest_posture_weight * np.eye(n),
+                robot.rest_posture,
+                q_vars[robot.position_indices],
+            )
+        return prog, q_vars
+
+    def _run(self, p_target, R_target, q_guess, mode) -> tuple[np.ndarray, bool]:
+        prog, q_vars = self._program(p_target, R_target, mode)
+        guess = self.q_context.copy()
+        guess[self.robot.position_indices] = np.clip(
+            q_guess, self.robot.lower_limits, self.robot.upper_limits
+        )
+        result = self.solver.solver.Solve(prog, guess, self.solver.options)
+        q_full = result.GetSolution(q_vars)
+        q = np.clip(q_full[self.robot.position_indices], self.robot.lower_limits,
+                    self.robot.upper_limits)
+        return q, bool(result.is_success())
+
+    def measure(self, q, p_target, R_target):
+        X = self.robot.end_effector_pose(q)
+        p_err = X.translation() - p_target
+        angle = np.nan if R_target is None else rotation_angle(R_target, X.rotation())
+        return X, p_err, angle
+
+    def reached(self, p_err, angle) -> bool:
+        cfg = self.config
+        ok = bool(np.all(np.abs(p_err) <= cfg.position_tolerance + _SUCCESS_SLACK))
+        if not np.isnan(angle):
+            ok = ok and angle <= cfg.orientation_tolerance + _SUCCESS_SLACK
+        return ok
+
+    def solve(self, p_target, R_target, q_guess):
+        """(q, reached, fallback, X_WE, p_err, angle) for one frame."""
+        cfg = self.config
+        if cfg.position_only:
+            R_target = None
+        q, _ = self._run(p_target, R_target, q_guess, cfg.mode)
+        X, p_err, angle = self.measure(q, p_target, R_target)
+        ok = self.reached(p_err, angle)
+        fallback = False
+        if cfg.mode == "constrained" and not ok:
+            for _ in range(cfg.attempts):
+                q_try, _ = self._run(
+                    p_target, R_target, self.robot.random_positions(self.rng), "constrained"
+                )
+                X_try, e_try, a_try = self.measure(q_try, p_target, R_target)
+                if self.reached(e_try, a_try):
+                    q, X, p_err, angle, ok = q_try, X_try, e_try, a_try, True
+                    break
+            if not ok:
+                # Report the nearest reachable pose, flagged; it counts as a
+                # success only if FK shows it inside the tolerances after all.
+                fallback = True
+                q, _ = self._run(p_target, R_target, q_guess, "soft")
+                X, p_err, angle = self.measure(q, p_target, R_target)
+                ok = self.reached(p_err, angle)
+        return q, ok, fallback, X, p_err, angle
+
+
+def _initial_guess(robot: Robot, q_guess) -> np.ndarray:
+    if q_guess is None:
+        return robot.rest_posture.copy()
+    return robot._check_q(q_guess, "q_guess")
+
+
+def solve_ik(robot: Robot, X_WE_target, *, q_guess=None, config: IkConfig | None = None) -> IkResult:
+    """Joint positions that put the end effector at ``X_WE_target``.
+
+    Args:
+        robot: the robot.
+        X_WE_target: target pose (``RigidTransform``), or a position (3,) [m]
+            for a position-only target.
+        q_guess: initial guess [rad] (default: the rest posture).
+        config: IK settings (default ``IkConfig()``: constrained, 0.1 mm, 1 mrad).
+    """
+    config = (config or IkConfig()).validate()
+    p_target, R_target = _as_target(X_WE_target)
+    if not np.all(np.isfinite(p_target)):
+        raise InvalidInputError(f"target position is not finite: {p_target.tolist()}")
+    frame_solver = _FrameSolver(robot, config)
+    q, ok, _, _, p_err, angle = frame_solver.solve(p_target, R_target, _initial_guess(robot, q_guess))
+    return IkResult(
+        q=q,
+        success=ok,
+        position_error=float(np.linalg.norm(p_err)),
+        orientation_error=float(angle),
+        solver=frame_solver.solver.name,
+    )
+
+
+def _check_path(positions, quaternions) -> tuple[np.ndarray, np.ndarray | None]:
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
+        raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(positions), axis=1))
+    if len(bad):
+        raise InvalidInputError(f"positions: frame {bad[0]} is not finite: {positions[bad[0]]}")
+    if quaternions is None:
+        return positions, None
+    quaternions = np.asarray(quaternions, dtype=float)
+    if quaternions.shape != (positions.shape[0], 4):
+        raise InvalidInputError(
+            f"quaternions must have shape ({positions.shape[0]}, 4) (w, x, y, z), "
+            f"got {quaternions.shape}"
+        )
+    norms = np.linalg.norm(quaternions, axis=1)
+    bad = np.flatnonzero(~np.isfinite(norms) | (norms < 1e-9))
+    if len(bad):
+        raise InvalidInputError(
+            f"quaternions: frame {bad[0]} is not a valid rotation: {quaternions[bad[0]]}"
+        )
+    return positions, quaternions / norms[:, None]
+
+
+def solve_trajectory_ik(
+    robot: Robot,
+    positions,
+    quaternions=None,
+    *,
+    q_start=None,
+    config: IkConfig | None = None,
+) -> TrajectoryIkResult:
+    """IK of every frame of a path, each warm-started from the previous answer.
+
+    Args:
+        robot: the robot.
+        positions: (N, 3) targets p_WE [m].
+        quaternions: (N, 4) target orientations (w, x, y, z), or None (position only).
+        q_start: initial guess [rad] of the first frame (default: rest posture).
+        config: IK settings.
+    """
+    config = (config or IkConfig()).validate()
+    positions, quaternions = _check_path(positions, quaternions)
+    num = positions.shape[0]
+    frame_solver = _FrameSolver(robot, config)
+    q_all = np.zeros((num, robot.num_joints))
+    success = np.zeros(num, dtype=bool)
+    fallback = np.zeros(num, dtype=bool)
+    p_err = np.zeros(num)
+    angle = np.full(num, np.nan)
+    reached_p = np.zeros((num, 3))
+    reached_quat = np.zeros((num, 4))
+    q_guess = _initial_guess(robot, q_start)
+    for n in range(num):
+        R_target = None
+        if quaternions is not None:
+            R_target = RotationMatrix(Quaternion(quaternions[n]))
+        q, ok, fb, X, err, ang = frame_solver.solve(positions[n], R_target, q_guess)
+        q_all[n], success[n], fallback[n] = q, ok, fb
+        p_err[n], angle[n] = np.linalg.norm(err), ang
+        reached_p[n] = X.translation()
+        reached_quat[n] = X.rotation().ToQuaternion().wxyz()
+        q_guess = q
+    return TrajectoryIkResult(
+        q=q_all,
+        success=success,
+        position_error=p_err,
+        orientation_error=angle,
+        reached_positions=reached_p,
+        reached_quaternions=reached_quat,
+        fallback=fallback,
+        solver=frame_solver.solver.name,
+    )

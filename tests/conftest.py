@@ -1,0 +1,41 @@
+"""Shared fixtures: the shipped robots (loaded once per session) and Drake's reference models."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def drake_models_path() -> Path:
+    """Where Drake's own model package is expected (beside the project, or $DRAKE_MODELS_PATH)."""
+    env = os.environ.get("DRAKE_MODELS_PATH")
+    return Path(env) if env else REPO.parent / "shared" / "drake_models"
+
+
+@pytest.fixture(scope="session")
+def drake_models() -> Path:
+    path = drake_models_path()
+    if not (path / "iiwa_description" / "urdf" / "iiwa14_no_collision.urdf").is_file():
+        pytest.skip(
+            f"Drake's model package not found at {path}; the reference tests need "
+            "../shared/drake_models (or DRAKE_MODELS_PATH)"
+        )
+    return path
+
+
+@pytest.fixture(scope="session")
+def iiwa():
+    from drake_collab import load_robot
+
+    return load_robot("iiwa14")
+
+
+@pytest.fixture(scope="session")
+def lwr():
+    from drake_collab import load_robot
+
+    return load_robot("lwr4")
