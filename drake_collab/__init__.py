@@ -1,6 +1,21 @@
 """drake_collab: from a human-human demonstration to an optimal human-robot one, on Drake."""
 
 from drake_collab._version import __version__
+from drake_collab.batch_ik import (
+    BatchIkResult,
+    KinematicChain,
+    solve_batch,
+    solve_trajectory_batch,
+)
+from drake_collab.cost import (
+    CostBreakdown,
+    CostWeights,
+    PlacementCost,
+    joint_limit_term,
+    placement_ik_config,
+    quaternion_angle,
+)
+from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import (
     ConfigError,
     DataFormatError,
@@ -9,6 +24,7 @@ from drake_collab.exceptions import (
     GapTooLongError,
     InvalidInputError,
     NotFittedError,
+    PlacementWarning,
     RobotModelError,
 )
 from drake_collab.ik import (
@@ -19,7 +35,17 @@ from drake_collab.ik import (
     solve_ik,
     solve_trajectory_ik,
 )
+from drake_collab.optimizer import (
+    DescentConfig,
+    default_bounds,
+    finite_difference_gradient,
+    optimize_placement,
+)
+from drake_collab.placement import Placement, PlacementBounds, wrap_angle
+from drake_collab.result import PlacementResult, RestartHistory, VelocityCheck
 from drake_collab.robot import Robot, load_robot, models_path, register_package
+from drake_collab.trajectory import Trajectory
+from drake_collab.workspace_model import HumanWorkspaceModel
 
 __all__ = [
     "__version__",
@@ -30,6 +56,7 @@ __all__ = [
     "GapTooLongError",
     "InvalidInputError",
     "NotFittedError",
+    "PlacementWarning",
     "RobotModelError",
     # robot and IK
     "IkConfig",
@@ -42,4 +69,30 @@ __all__ = [
     "rotation_angle",
     "solve_ik",
     "solve_trajectory_ik",
+    # data: trajectories, demonstrations, placements, workspace model
+    "CollaborativeDemo",
+    "HumanWorkspaceModel",
+    "Placement",
+    "Trajectory",
+    # placement
+    "CostBreakdown",
+    "CostWeights",
+    "DescentConfig",
+    "PlacementBounds",
+    "PlacementCost",
+    "PlacementResult",
+    "RestartHistory",
+    "VelocityCheck",
+    "default_bounds",
+    "finite_difference_gradient",
+    "joint_limit_term",
+    "optimize_placement",
+    "placement_ik_config",
+    "quaternion_angle",
+    "wrap_angle",
+    # batched IK
+    "BatchIkResult",
+    "KinematicChain",
+    "solve_batch",
+    "solve_trajectory_batch",
 ]

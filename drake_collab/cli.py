@@ -35,11 +35,16 @@ def _cmd_ik(args) -> int:
     trajectory = load_trajectory_csv(args.poses)
     robot = load_robot(args.robot, end_effector=args.end_effector)
     config = IkConfig(mode=args.mode, position_only=args.position_only)
-    result = solve_trajectory_ik(
-        robot, trajectory.positions, trajectory.quaternions, config=config
+    result = solve_trajectory_ik(robot, trajectory.positions, trajectory.quaternions, config=config)
+    write_joint_csv(
+        out,
+        trajectory.times,
+        robot.joint_names,
+        result.q,
+        result.success,
+        result.position_error,
+        result.orientation_error,
     )
-    write_joint_csv(out, trajectory.times, robot.joint_names, result.q, result.success,
-                    result.position_error, result.orientation_error)
     print(
         f"{robot.name}: {int(result.success.sum())}/{result.num_frames} frames reached, "
         f"max position error {1e3 * result.position_error.max():.3f} mm, "
@@ -49,14 +54,51 @@ def _cmd_ik(args) -> int:
     return 0
 
 
-def _cmd_demo(args) -> int:
-    from drake_collab.quickstart import run_circle_demo
+def _load_workspace(path: Path, seed: int):
+    from drake_collab.io.tabular import load_points
+    from drake_collab.workspace_model import HumanWorkspaceModel
 
-    figures = run_circle_demo(args.out)
-    print(
-        f"circle: {figures['reached']}/{figures['frames']} frames reached, max position error "
-        f"{1e3 * figures['max_position_error_m']:.3f} mm -> {args.out}"
+    if path.suffix.lower() == ".json":
+        return HumanWorkspaceModel.load(path)
+    return HumanWorkspaceModel(random_state=seed).fit(load_points(path))
+
+
+def _cmd_optimize(args) -> int:
+    from drake_collab.config import Scenario, load_scenario
+    from drake_collab.io.tabular import load_demo
+    from drake_collab.optimizer import optimize_placement
+    from drake_collab.robot import load_robot
+
+    out = Path(args.out)
+    _refuse_input_overwrite(out, args.demo, args.workspace, args.config)
+    if out.exists() and not args.overwrite:
+        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
+    scenario = load_scenario(args.config) if args.config else Scenario()
+    if args.restarts is not None:
+        scenario.restarts = args.restarts
+    if args.seed is not None:
+        scenario.seed = args.seed
+    if args.method is not None:
+        scenario.method = args.method
+    scenario.validate()
+    demo = load_demo(Path(args.demo), human=args.human, robot=args.robot_body)
+    model = _load_workspace(Path(args.workspace), scenario.seed)
+    robot = load_robot(args.robot, end_effector=args.end_effector)
+    result = optimize_placement(
+        demo, model, robot, progress=not args.quiet, **scenario.optimize_kwargs()
     )
+    result.save(out, overwrite=True)
+    print(result.summary())
+    print(f"-> {out}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from drake_collab.quickstart import run_handover_demo
+
+    result = run_handover_demo(args.out, quick=args.quick)
+    print(result.summary())
+    print(f"-> {args.out}")
     return 0
 
 
@@ -74,8 +116,33 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--out", required=True, help="joint trajectory CSV to write")
     ik.set_defaults(func=_cmd_ik)
 
-    demo = sub.add_parser("demo", help="the demo job `make demo` runs")
-    demo.add_argument("--out", default="out/demo", help="output folder")
+    opt = sub.add_parser("optimize", help="optimise the placement of a demonstration")
+    opt.add_argument(
+        "--demo",
+        required=True,
+        help="demonstration: Motive CSV, demo CSV (part,t,x,...), NPZ or C3D",
+    )
+    opt.add_argument("--human", help="Motive rigid body (or C3D marker) of the human part")
+    opt.add_argument("--robot-body", help="Motive rigid body (or C3D marker) of the robot part")
+    opt.add_argument(
+        "--workspace",
+        required=True,
+        help="where humans work: points CSV (x,y[,z]) / NPZ, or a saved model .json",
+    )
+    opt.add_argument("--robot", default="iiwa14", help="iiwa14, lwr4 or a URDF/SDF path")
+    opt.add_argument("--end-effector", default=None, help="end-effector frame name")
+    opt.add_argument("--restarts", type=int, default=None, help="random restarts (default 8)")
+    opt.add_argument("--seed", type=int, default=None, help="seed of the restarts (default 0)")
+    opt.add_argument("--method", choices=("default", "paper"), default=None)
+    opt.add_argument("--config", default=None, help="scenario YAML (weights, bounds, IK, ...)")
+    opt.add_argument("--out", required=True, help="result .npz to write")
+    opt.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    opt.add_argument("--quiet", action="store_true", help="no progress bar")
+    opt.set_defaults(func=_cmd_optimize)
+
+    demo = sub.add_parser("demo", help="the handover demo `make demo` runs")
+    demo.add_argument("--out", default="out/handover", help="output folder")
+    demo.add_argument("--quick", action="store_true", help="small sizes (for tests)")
     demo.set_defaults(func=_cmd_demo)
     return parser
 

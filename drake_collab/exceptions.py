@@ -19,6 +19,7 @@ __all__ = [
     "GapTooLongError",
     "NotFittedError",
     "ConfigError",
+    "PlacementWarning",
 ]
 
 
@@ -66,3 +67,7 @@ class NotFittedError(DrakeCollabError, _SklearnNotFittedError):
 
 class ConfigError(InvalidInputError):
     """A configuration (dataclass or YAML scenario) has an invalid value."""
+
+
+class PlacementWarning(UserWarning):
+    """The optimised placement is usable but imperfect (e.g. frames out of reach)."""

@@ -16,13 +16,11 @@ one answer out of the redundant arm's self-motion. Reported errors are always
 measured by forward kinematics of the returned q, never taken from the solver.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
@@ -79,7 +77,7 @@ class IkConfig:
     attempts: int = 20
     seed: int = 0
 
-    def validate(self) -> IkConfig:
+    def validate(self) -> "IkConfig":
         """Raise ``ConfigError`` on an invalid setting; return self."""
         if self.mode not in _MODES:
             raise ConfigError(f"IkConfig.mode must be one of {_MODES}, got {self.mode!r}")
@@ -192,9 +190,13 @@ def _as_target(X_WE_target) -> tuple[np.ndarray, RotationMatrix | None]:
 class _FrameSolver:
     """Builds and solves one frame's ``InverseKinematics`` program."""
 
-    def __init__(self, robot: Robot, config: IkConfig):
+    def __init__(self, robot: Robot, config: IkConfig, tool_offset: RigidTransform | None = None):
         self.robot = robot
         self.config = config
+        # X_EH: the controlled frame H, fixed in the end-effector frame E.
+        self.X_EH = RigidTransform() if tool_offset is None else tool_offset
+        self.p_EH = self.X_EH.translation().copy()
+        self.R_EH = self.X_EH.rotation()
         self.solver = _Solver(config)
         self.q_context = robot.plant.GetPositions(robot.context).copy()
         others = np.ones(robot.plant.num_positions(), dtype=bool)
@@ -219,19 +221,18 @@ class _FrameSolver:
             # feasibility tolerance, still passes the exact FK test. The angle
             # needs a relative margin: Drake constrains cos θ, and near θ = 0 a
             # small violation of cos θ is a large one of θ.
-            tol = max(cfg.position_tolerance - 10 * cfg.solver_tolerance,
-                      0.5 * cfg.position_tolerance)
-            ik.AddPositionConstraint(ee, np.zeros(3), world, p_target - tol, p_target + tol)
+            tol = max(
+                cfg.position_tolerance - 10 * cfg.solver_tolerance, 0.5 * cfg.position_tolerance
+            )
+            ik.AddPositionConstraint(ee, self.p_EH, world, p_target - tol, p_target + tol)
             if R_target is not None:
                 ik.AddOrientationConstraint(
-                    world, R_target, ee, RotationMatrix(), 0.8 * cfg.orientation_tolerance
+                    world, R_target, ee, self.R_EH, 0.8 * cfg.orientation_tolerance
                 )
         else:
-            ik.AddPositionCost(world, p_target, ee, np.zeros(3), cfg.position_weight * np.eye(3))
+            ik.AddPositionCost(world, p_target, ee, self.p_EH, cfg.position_weight * np.eye(3))
             if R_target is not None and cfg.orientation_weight > 0:
-                ik.AddOrientationCost(
-                    world, R_target, ee, RotationMatrix(), 2.0 * cfg.orientation_weight
-                )
+                ik.AddOrientationCost(world, R_target, ee, self.R_EH, 2.0 * cfg.orientation_weight)
         if cfg.rest_posture_weight > 0:
             n = robot.num_joints
             prog.AddQuadraticErrorCost(
@@ -249,12 +250,13 @@ class _FrameSolver:
         )
         result = self.solver.solver.Solve(prog, guess, self.solver.options)
         q_full = result.GetSolution(q_vars)
-        q = np.clip(q_full[self.robot.position_indices], self.robot.lower_limits,
-                    self.robot.upper_limits)
+        q = np.clip(
+            q_full[self.robot.position_indices], self.robot.lower_limits, self.robot.upper_limits
+        )
         return q, bool(result.is_success())
 
     def measure(self, q, p_target, R_target):
-        X = self.robot.end_effector_pose(q)
+        X = self.robot.end_effector_pose(q).multiply(self.X_EH)
         p_err = X.translation() - p_target
         angle = np.nan if R_target is None else rotation_angle(R_target, X.rotation())
         return X, p_err, angle
@@ -300,7 +302,14 @@ def _initial_guess(robot: Robot, q_guess) -> np.ndarray:
     return robot._check_q(q_guess, "q_guess")
 
 
-def solve_ik(robot: Robot, X_WE_target, *, q_guess=None, config: IkConfig | None = None) -> IkResult:
+def solve_ik(
+    robot: Robot,
+    X_WE_target,
+    *,
+    q_guess=None,
+    config: IkConfig | None = None,
+    tool_offset: RigidTransform | None = None,
+) -> IkResult:
     """Joint positions that put the end effector at ``X_WE_target``.
 
     Args:
@@ -309,13 +318,17 @@ def solve_ik(robot: Robot, X_WE_target, *, q_guess=None, config: IkConfig | None
             for a position-only target.
         q_guess: initial guess [rad] (default: the rest posture).
         config: IK settings (default ``IkConfig()``: constrained, 0.1 mm, 1 mrad).
+        tool_offset: X_EH, a tool frame H fixed in the end-effector frame E; the
+            target is then H's pose X_WH (default: H = E).
     """
     config = (config or IkConfig()).validate()
     p_target, R_target = _as_target(X_WE_target)
     if not np.all(np.isfinite(p_target)):
         raise InvalidInputError(f"target position is not finite: {p_target.tolist()}")
-    frame_solver = _FrameSolver(robot, config)
-    q, ok, _, _, p_err, angle = frame_solver.solve(p_target, R_target, _initial_guess(robot, q_guess))
+    frame_solver = _FrameSolver(robot, config, tool_offset)
+    q, ok, _, _, p_err, angle = frame_solver.solve(
+        p_target, R_target, _initial_guess(robot, q_guess)
+    )
     return IkResult(
         q=q,
         success=ok,
@@ -356,20 +369,26 @@ def solve_trajectory_ik(
     *,
     q_start=None,
     config: IkConfig | None = None,
+    tool_offset: RigidTransform | None = None,
+    warm_start: bool = True,
 ) -> TrajectoryIkResult:
     """IK of every frame of a path, each warm-started from the previous answer.
 
     Args:
         robot: the robot.
-        positions: (N, 3) targets p_WE [m].
+        positions: (N, 3) targets p_WE [m] (p_WH with a tool offset).
         quaternions: (N, 4) target orientations (w, x, y, z), or None (position only).
-        q_start: initial guess [rad] of the first frame (default: rest posture).
+        q_start: initial guess [rad] of the first frame (default: rest posture);
+            or (N, n), one guess per frame.
         config: IK settings.
+        tool_offset: X_EH, see :func:`solve_ik`.
+        warm_start: start each frame from the previous frame's answer; False
+            starts every frame from ``q_start`` (or the rest posture).
     """
     config = (config or IkConfig()).validate()
     positions, quaternions = _check_path(positions, quaternions)
     num = positions.shape[0]
-    frame_solver = _FrameSolver(robot, config)
+    frame_solver = _FrameSolver(robot, config, tool_offset)
     q_all = np.zeros((num, robot.num_joints))
     success = np.zeros(num, dtype=bool)
     fallback = np.zeros(num, dtype=bool)
@@ -377,11 +396,26 @@ def solve_trajectory_ik(
     angle = np.full(num, np.nan)
     reached_p = np.zeros((num, 3))
     reached_quat = np.zeros((num, 4))
-    q_guess = _initial_guess(robot, q_start)
+    per_frame = None
+    if q_start is not None and np.ndim(q_start) == 2:
+        per_frame = np.asarray(q_start, dtype=float)
+        if per_frame.shape != (num, robot.num_joints):
+            raise InvalidInputError(
+                f"q_start must be ({robot.num_joints},) or ({num}, {robot.num_joints}), "
+                f"got {per_frame.shape}"
+            )
+        q_first = per_frame[0]
+    else:
+        q_first = _initial_guess(robot, q_start)
+    q_guess = q_first
     for n in range(num):
         R_target = None
         if quaternions is not None:
             R_target = RotationMatrix(Quaternion(quaternions[n]))
+        if per_frame is not None:
+            q_guess = per_frame[n]
+        elif not warm_start:
+            q_guess = q_first
         q, ok, fb, X, err, ang = frame_solver.solve(positions[n], R_target, q_guess)
         q_all[n], success[n], fallback[n] = q, ok, fb
         p_err[n], angle[n] = np.linalg.norm(err), ang

@@ -1,8 +1,9 @@
-"""The job ``make demo`` runs: the iiwa14 tracking a circle.
+"""The job ``make demo`` runs: a handover placed in a cell with the table on the left.
 
-Writes the joint trajectory (CSV) and a plot of the per-frame errors under
-the output folder. Replaced by the placement of a handover once placement
-optimisation exists.
+A synthetic two-person handover and a recording of where people work in the
+cell (both seeded) go through :func:`~drake_collab.optimize_placement` with the
+iiwa14. The inputs, the result and its summary are written under the output
+folder, so that ``drake-collab optimize`` can be run on the same files.
 """
 
 from __future__ import annotations
@@ -10,41 +11,61 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pydrake.math import RollPitchYaw
 
-from drake_collab.ik import IkConfig, solve_trajectory_ik
-from drake_collab.plots import plot_tracking_errors
+from drake_collab import synthetic
+from drake_collab.io.tabular import save_demo_npz, save_points
+from drake_collab.optimizer import optimize_placement
+from drake_collab.result import PlacementResult
 from drake_collab.robot import load_robot
+from drake_collab.workspace_model import HumanWorkspaceModel
 
-__all__ = ["run_circle_demo", "write_joint_csv"]
+__all__ = ["run_handover_demo", "write_joint_csv"]
 
 
-def write_joint_csv(path: Path, times, joint_names, q, success, position_error,
-                    orientation_error) -> None:
+def write_joint_csv(
+    path: Path, times, joint_names, q, success, position_error, orientation_error
+) -> None:
     """One row per frame: t [s], each joint [rad], reached flag, errors [m, rad]."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = ["t", *joint_names, "success", "position_error", "orientation_error"]
-    rows = np.column_stack([times, q, success.astype(float), position_error, orientation_error])
+    rows = np.column_stack(
+        [times, q, np.asarray(success, float), position_error, orientation_error]
+    )
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
 
 
-def run_circle_demo(out_dir: str | Path, *, frames: int = 100) -> dict:
-    """Track a vertical 15 cm circle in front of the iiwa14; return figures."""
+def run_handover_demo(out_dir, *, quick: bool = False, progress: bool = True) -> PlacementResult:
+    """Place the synthetic handover in the table-left cell; write everything to ``out_dir``.
+
+    Args:
+        out_dir: output folder (made if missing; files the demo wrote before are replaced).
+        quick: 15 Hz and 2 restarts instead of 60 Hz and 8 (for tests).
+        progress: show the progress bar.
+    """
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # Mocap noise (1 mm, about 1° on the wrist) would make the arm jitter: smooth first.
+    demo = synthetic.handover(seed=0).smoothed(0.1).resample(15.0 if quick else 60.0)
+    cell = synthetic.Cell.table_left()
+    points = synthetic.workspace_recording(cell, num_points=2000, seed=0)
+    model = HumanWorkspaceModel(random_state=0).fit(points)
+    save_demo_npz(out_dir / "demo.npz", demo, overwrite=True)
+    save_points(out_dir / "workspace_points.csv", points, overwrite=True)
+    model.save(out_dir / "workspace_model.json", overwrite=True)
     robot = load_robot("iiwa14")
-    s = np.linspace(0.0, 2.0 * np.pi, frames)
-    times = np.linspace(0.0, 4.0, frames)
-    positions = np.c_[np.full(frames, 0.6), 0.15 * np.cos(s), 0.6 + 0.15 * np.sin(s)]
-    R = RollPitchYaw(0.0, np.pi / 2, 0.0).ToRotationMatrix()
-    quats = np.tile(R.ToQuaternion().wxyz(), (frames, 1))
-    result = solve_trajectory_ik(robot, positions, quats, config=IkConfig(mode="soft"))
-    write_joint_csv(out_dir / "joint_trajectory.csv", times, robot.joint_names, result.q,
-                    result.success, result.position_error, result.orientation_error)
-    plot_tracking_errors(times, result.position_error, result.orientation_error,
-                         title="iiwa14 tracking a circle", path=out_dir / "tracking_errors.png")
-    return {
-        "frames": frames,
-        "reached": int(result.success.sum()),
-        "max_position_error_m": float(result.position_error.max()),
-        "max_orientation_error_rad": float(np.nanmax(result.orientation_error)),
-    }
+    result = optimize_placement(
+        demo, model, robot, restarts=2 if quick else 8, seed=0, progress=progress
+    )
+    result.save(out_dir / "result.npz", overwrite=True)
+    (out_dir / "summary.txt").write_text(result.summary() + "\n")
+    write_joint_csv(
+        out_dir / "joint_trajectory.csv",
+        result.times,
+        result.joint_names,
+        result.q,
+        result.reachable,
+        result.position_error,
+        result.orientation_error,
+    )
+    return result

@@ -146,9 +146,7 @@ class Robot:
         name: str = "",
     ):
         if not isinstance(plant, MultibodyPlant):
-            raise RobotModelError(
-                f"expected a pydrake MultibodyPlant, got {type(plant).__name__}"
-            )
+            raise RobotModelError(f"expected a pydrake MultibodyPlant, got {type(plant).__name__}")
         if not plant.is_finalized():
             raise RobotModelError(
                 "the MultibodyPlant is not finalized: call plant.Finalize() before making a Robot"
@@ -174,7 +172,8 @@ class Robot:
             joints = [j for j in joints if j.model_instance() == model_instance]
         if not joints:
             raise RobotModelError(
-                f"no revolute or prismatic joint between the world and '{end_effector_frame.name()}'"
+                "no revolute or prismatic joint between the world and "
+                f"'{end_effector_frame.name()}'"
             )
         self._joints = joints
         self.joint_names = [j.name() for j in joints]
@@ -186,8 +185,10 @@ class Robot:
         self.velocity_limits = np.array(
             [min(-j.velocity_lower_limits()[0], j.velocity_upper_limits()[0]) for j in joints]
         )
-        self.rest_posture = self._default_rest() if rest_posture is None else self._check_q(
-            rest_posture, "rest_posture"
+        self.rest_posture = (
+            self._default_rest()
+            if rest_posture is None
+            else self._check_q(rest_posture, "rest_posture")
         )
         if np.any(self.rest_posture < self.lower_limits) or np.any(
             self.rest_posture > self.upper_limits
@@ -200,9 +201,9 @@ class Robot:
         if workspace_center is None:
             shoulder = joints[1] if len(joints) > 1 else joints[0]
             self.set_positions(self.rest_posture)
-            self.workspace_center = shoulder.frame_on_child().CalcPoseInWorld(
-                self._context
-            ).translation().copy()
+            self.workspace_center = (
+                shoulder.frame_on_child().CalcPoseInWorld(self._context).translation().copy()
+            )
         else:
             center = np.asarray(workspace_center, dtype=float)
             if center.shape != (3,) or not np.all(np.isfinite(center)):
@@ -293,6 +294,21 @@ class Robot:
         self.set_positions(q)
         return self.end_effector_frame.CalcPoseInWorld(self._context)
 
+    def reach(self) -> float:
+        """An upper bound [m] on the distance from the shoulder to the end effector.
+
+        The sum of the distances between consecutive joint origins from the
+        second joint (the workspace centre) out to the end-effector frame: the
+        length of the arm stretched straight.
+        """
+        self.set_positions(self.rest_posture)
+        points = [
+            j.frame_on_child().CalcPoseInWorld(self._context).translation()
+            for j in self._joints[1:]
+        ]
+        points.append(self.end_effector_frame.CalcPoseInWorld(self._context).translation())
+        return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+
     def within_limits(self, q, *, tolerance: float = 1e-9) -> np.ndarray:
         """Whether q (n,) or (N, n) lies inside the position limits (per row)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -319,9 +335,7 @@ def _root_body(plant: MultibodyPlant, instance: ModelInstanceIndex):
     children = {
         int(plant.get_joint(j).child_body().index()) for j in plant.GetJointIndices(instance)
     }
-    roots = [
-        plant.get_body(b) for b in plant.GetBodyIndices(instance) if int(b) not in children
-    ]
+    roots = [plant.get_body(b) for b in plant.GetBodyIndices(instance) if int(b) not in children]
     return roots
 
 
@@ -376,9 +390,7 @@ def load_robot(
         try:
             base = plant.GetFrameByName(base_frame, instance)
         except RuntimeError as err:
-            raise FrameNotFoundError(
-                f"base frame '{base_frame}' not found in {url}"
-            ) from err
+            raise FrameNotFoundError(f"base frame '{base_frame}' not found in {url}") from err
         plant.WeldFrames(plant.world_frame(), base, RigidTransform())
     else:
         for root in _root_body(plant, instance):

@@ -1,1 +1,45 @@
 """Readers and writers of recordings and demonstrations."""
+
+from drake_collab.io.c3d import load_c3d
+from drake_collab.io.motive import (
+    MotiveTake,
+    load_demo_motive,
+    load_motive_csv,
+    load_motive_markers,
+    read_motive_csv,
+    save_motive_csv,
+)
+from drake_collab.io.tabular import (
+    load_demo,
+    load_demo_csv,
+    load_demo_npz,
+    load_points,
+    load_trajectory_csv,
+    load_trajectory_npz,
+    save_demo_csv,
+    save_demo_npz,
+    save_points,
+    save_trajectory_csv,
+    save_trajectory_npz,
+)
+
+__all__ = [
+    "MotiveTake",
+    "load_c3d",
+    "load_demo",
+    "load_demo_csv",
+    "load_demo_motive",
+    "load_demo_npz",
+    "load_motive_csv",
+    "load_motive_markers",
+    "load_points",
+    "load_trajectory_csv",
+    "load_trajectory_npz",
+    "read_motive_csv",
+    "save_demo_csv",
+    "save_demo_npz",
+    "save_motive_csv",
+    "save_points",
+    "save_trajectory_csv",
+    "save_trajectory_npz",
+]

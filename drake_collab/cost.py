@@ -1,0 +1,409 @@
+"""The placement cost φ(θ) = φ_acc + φ_orient + φ_hum + φ_joints + φ_ws (the paper's Eq. 3–6).
+
+For a placement θ = (x, y, yaw) the demonstration is moved rigidly in the
+floor plane; the robot's part is solved by soft IK frame by frame and
+
+* accuracy     α_acc · Σ_n ‖x_n − x̃_n‖²           (x̃ by FK of the IK answer) [m²]
+* orientation  α_orient · Σ_n angle(q_n, q̃_n)²     (geodesic, 2·acos|⟨q, q̃⟩|) [rad²]
+* human        −α_hum · Σ_i π_i 𝒩(x* | μ_i, Σ_i)   (x* the placed human part's start)
+               or −α_hum · log Σ_i π_i 𝒩(…)        (``human_term="log_density"``)
+* joints       α_joints · Σ_n Σ_j ((Ω_max,j − Δ_Ω,nj) / Ω_max,j)²
+               (Ω_max,j half the range of joint j, Δ_Ω,nj the distance of q_nj to its
+               nearer limit: 0 at mid-range, 1 at a limit)
+* workspace    α_ws · Σ_n ‖x_n − x_center‖² [m²]
+"""
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from pydrake.math import RigidTransform
+from scipy.spatial.transform import Rotation
+
+from drake_collab.batch_ik import (
+    BatchIkResult,
+    KinematicChain,
+    solve_path_batch,
+    solve_trajectory_batch,
+)
+from drake_collab.demo import CollaborativeDemo
+from drake_collab.exceptions import ConfigError, InvalidInputError, NotFittedError
+from drake_collab.ik import IkConfig, TrajectoryIkResult, solve_trajectory_ik
+from drake_collab.placement import Placement
+from drake_collab.robot import Robot
+
+__all__ = [
+    "CostWeights",
+    "CostBreakdown",
+    "PlacementCost",
+    "placement_ik_config",
+    "joint_limit_term",
+    "quaternion_angle",
+]
+
+_HUMAN_TERMS = ("density", "log_density")
+BACKENDS = ("drake", "batch")
+
+
+@dataclass
+class CostWeights:
+    """Weights of the placement cost (loadable with ``yaml_load_typed``).
+
+    The frame terms are sums over the N frames of the demonstration; the
+    defaults were chosen on 40–200-frame handovers so that no term drowns the
+    others (BUILD_NOTES.md shows how). The default human term is the log of the
+    paper's density: the paper's ``"density"`` is flat (zero gradient) wherever
+    the random start lands far from every mode.
+
+    Attributes:
+        accuracy: α_acc [1/m²], on Σ‖x_n − x̃_n‖².
+        orientation: α_orient [1/rad²], on Σ angle².
+        human: α_hum [m² for the xy density, m³ for xyz], on the density at x*.
+        joints: α_joints, on the normalised joint-limit term (dimensionless).
+        workspace: α_ws [1/m²], on Σ‖x_n − x_center‖².
+        human_term: ``"density"`` (the paper's) or ``"log_density"`` (its
+            gradient does not vanish far from the modes).
+    """
+
+    accuracy: float = 1.0e6
+    orientation: float = 100.0
+    human: float = 2.0
+    joints: float = 0.05
+    workspace: float = 0.5
+    human_term: str = "log_density"
+
+    def validate(self) -> "CostWeights":
+        for f in fields(self):
+            if f.name == "human_term":
+                continue
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(
+                    f"CostWeights.{f.name} must be a finite number >= 0, got {value!r}"
+                )
+        if self.human_term not in _HUMAN_TERMS:
+            raise ConfigError(
+                f"CostWeights.human_term must be one of {_HUMAN_TERMS}, got {self.human_term!r}"
+            )
+        return self
+
+
+def placement_ik_config() -> IkConfig:
+    """The soft-IK settings the placement cost uses by default.
+
+    Position dominates (1 mm of error weighs as much as 0.57° of orientation);
+    the rest-posture weight is large enough to pin down the redundant arm's
+    self-motion (so the joint term is a smooth function of θ) and small enough
+    to move the reached point by only a few µm. A frame counts as reached within
+    1 mm per axis and 1°.
+    """
+    return IkConfig(
+        mode="soft",
+        position_weight=1.0e4,
+        orientation_weight=100.0,
+        rest_posture_weight=1.0e-2,
+        position_tolerance=1e-3,
+        orientation_tolerance=np.deg2rad(1.0),
+        max_iterations=200,
+        solver_tolerance=1e-8,
+    )
+
+
+@dataclass
+class CostBreakdown:
+    """φ(θ) and its terms, with the IK answer it was computed from."""
+
+    total: float
+    accuracy: float
+    orientation: float
+    human: float
+    joints: float
+    workspace: float
+    ik: TrajectoryIkResult | None = None
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            name: float(getattr(self, name))
+            for name in ("total", "accuracy", "orientation", "human", "joints", "workspace")
+        }
+
+
+def quaternion_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
+    """Geodesic angle [rad] 2·acos|⟨q_a, q_b⟩| between unit quaternions (…, 4)."""
+    dot = np.abs(np.sum(np.asarray(q_a) * np.asarray(q_b), axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def joint_limit_term(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Per-frame Σ_j ((Ω_max,j − Δ_Ω,nj) / Ω_max,j)² for q (N, n) [rad].
+
+    Ω_max − Δ_Ω = |q − mid| for q inside the limits, so the term is
+    Σ_j ((q_j − mid_j) / half_range_j)². Joints without finite limits add 0.
+    """
+    q = np.atleast_2d(q)
+    lo, hi = robot.lower_limits, robot.upper_limits
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    omega_max = np.where(finite, 0.5 * (hi - lo), 1.0)
+    delta = np.where(finite, np.minimum(q - lo, hi - q), omega_max)
+    ratio = (omega_max - delta) / omega_max
+    return np.sum(ratio**2, axis=1)
+
+
+def _check_model_fitted(workspace_model) -> None:
+    if workspace_model is None:
+        raise InvalidInputError("workspace_model is required (a fitted HumanWorkspaceModel)")
+    if not hasattr(workspace_model, "density"):
+        raise InvalidInputError(
+            f"workspace_model must have a density(x) method, got {type(workspace_model).__name__}"
+        )
+    if getattr(workspace_model, "weights_", None) is None:
+        raise NotFittedError(
+            "the workspace model is not fitted: call workspace_model.fit(points) first"
+        )
+
+
+class PlacementCost:
+    """φ(θ) for one robot, demonstration and human workspace model.
+
+    Args:
+        robot: the robot (its base frame defines the cell's world).
+        demo: the human–human demonstration; its ``robot`` part is what the arm does.
+        workspace_model: a fitted :class:`~drake_collab.HumanWorkspaceModel`.
+        weights: the α's (default ``CostWeights()``).
+        ik_config: soft-IK settings (default :func:`placement_ik_config`).
+        tool_offset: X_EH, the demonstrated wrist frame H in the robot's
+            end-effector frame E (default: H = E).
+        x_center: p_W [m] of the workspace centre (default: ``robot.workspace_center``).
+        z_offset: fixed height [m] added to the demonstration (demo table vs cell
+            table); never optimised.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        demo: CollaborativeDemo,
+        workspace_model,
+        *,
+        weights: CostWeights | None = None,
+        ik_config: IkConfig | None = None,
+        tool_offset: RigidTransform | None = None,
+        x_center=None,
+        z_offset: float = 0.0,
+    ):
+        if not isinstance(demo, CollaborativeDemo):
+            raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
+        _check_model_fitted(workspace_model)
+        self.robot = robot
+        self.demo = demo
+        self.workspace_model = workspace_model
+        self.weights = (weights or CostWeights()).validate()
+        self.ik_config = (ik_config or placement_ik_config()).validate()
+        if self.ik_config.mode != "soft":
+            raise ConfigError("the placement cost needs soft IK: ik_config.mode must be 'soft'")
+        self.tool_offset = tool_offset
+        center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
+        if center.shape != (3,) or not np.all(np.isfinite(center)):
+            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {x_center!r}")
+        self.x_center = center
+        if not math.isfinite(z_offset):
+            raise InvalidInputError(f"z_offset must be finite [m], got {z_offset!r}")
+        self.z_offset = float(z_offset)
+        self.uses_orientation = demo.robot.has_orientation and not self.ik_config.position_only
+        self._chain = None
+        self.evaluations = 0
+        self.frame_solves = 0
+
+    @property
+    def num_frames(self) -> int:
+        return self.demo.num_frames
+
+    def placed(self, theta) -> CollaborativeDemo:
+        """The demonstration moved by θ (Placement or (x [m], y [m], yaw [rad]))."""
+        return self.demo.transformed(Placement.coerce(theta), z_offset=self.z_offset)
+
+    @property
+    def chain(self) -> KinematicChain:
+        """The robot's kinematic chain for the batched solver (built on first use)."""
+        if self._chain is None:
+            self._chain = KinematicChain.from_robot(self.robot, tool_offset=self.tool_offset)
+        return self._chain
+
+    def solve_ik(
+        self, placed: CollaborativeDemo, *, q_init=None, backend: str = "drake"
+    ) -> TrajectoryIkResult:
+        """Soft IK of the placed robot part.
+
+        Args:
+            placed: the placed demonstration.
+            q_init: (n,) [rad]: the first frame starts there and every next one
+                from its predecessor's answer (default: the rest posture); or
+                (N, n): each frame from its own seed.
+            backend: ``"drake"`` (``InverseKinematics`` per frame) or ``"batch"``
+                (the vectorised solver of the same objective, in blocks of frames).
+        """
+        part = placed.robot
+        quats = part.quaternions if self.uses_orientation else None
+        self.frame_solves += part.num_frames
+        if backend == "batch":
+            return self._solve_batch(part.positions, quats, q_init)
+        if backend != "drake":
+            raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        return solve_trajectory_ik(
+            self.robot,
+            part.positions,
+            quats,
+            q_start=q_init,
+            config=self.ik_config,
+            tool_offset=self.tool_offset,
+            warm_start=q_init is None or np.ndim(q_init) == 1,
+        )
+
+    def _solve_batch(self, positions, quats, q_init, sensitivities=False) -> TrajectoryIkResult:
+        answer = self._batch_answer(positions, quats, q_init, sensitivities)
+        return self._as_trajectory_result(answer)
+
+    def _batch_answer(self, positions, quats, q_init, sensitivities) -> BatchIkResult:
+        if q_init is not None and np.ndim(q_init) == 2:
+            # One seed per frame, every frame on its own.
+            return solve_trajectory_batch(
+                self.chain,
+                positions,
+                quats,
+                q0=q_init,
+                config=self.ik_config,
+                neighbour_sweeps=0,
+                sensitivities=sensitivities,
+            )
+        # Along the path, each block seeded by the one before: the branch a
+        # robot following the path stays on, as Drake's sequential solve.
+        return solve_path_batch(
+            self.chain,
+            positions,
+            quats,
+            q_start=q_init,
+            config=self.ik_config,
+            sensitivities=sensitivities,
+        )
+
+    @staticmethod
+    def _as_trajectory_result(answer: BatchIkResult) -> TrajectoryIkResult:
+        reached_q = Rotation.from_matrix(answer.reached_rotations).as_quat(scalar_first=True)
+        return TrajectoryIkResult(
+            q=answer.q,
+            success=answer.success,
+            position_error=answer.position_error,
+            orientation_error=answer.orientation_error,
+            reached_positions=answer.reached_positions,
+            reached_quaternions=reached_q,
+            fallback=np.zeros(len(answer.q), dtype=bool),
+            solver="batch-LM",
+        )
+
+    def human_value(self, x_star: np.ndarray) -> float:
+        """−α_hum·density (or −α_hum·log density) at the human start x* [m]."""
+        point = np.asarray(x_star, dtype=float)[None, :]
+        if self.weights.human_term == "density":
+            return -self.weights.human * float(self.workspace_model.density(point)[0])
+        # A Gaussian mixture's log density (log-sum-exp) is finite everywhere and
+        # falls quadratically far from the modes, so its gradient never vanishes.
+        return -self.weights.human * float(self.workspace_model.log_density(point)[0])
+
+    def breakdown(self, placed: CollaborativeDemo, ik: TrajectoryIkResult) -> CostBreakdown:
+        """The cost terms of a placed demonstration and the IK answer for it."""
+        w = self.weights
+        targets = placed.robot.positions
+        accuracy = w.accuracy * float(np.sum((targets - ik.reached_positions) ** 2))
+        orientation = 0.0
+        if self.uses_orientation:
+            angles = quaternion_angle(placed.robot.quaternions, ik.reached_quaternions)
+            orientation = w.orientation * float(np.sum(angles**2))
+        human = self.human_value(placed.human.positions[0])
+        joints = w.joints * float(np.sum(joint_limit_term(self.robot, ik.q)))
+        workspace = w.workspace * float(np.sum((targets - self.x_center) ** 2))
+        total = accuracy + orientation + human + joints + workspace
+        return CostBreakdown(total, accuracy, orientation, human, joints, workspace, ik)
+
+    def evaluate(self, theta, *, q_init=None, backend: str = "drake") -> CostBreakdown:
+        """φ(θ) and its terms.
+
+        Args:
+            theta: Placement or (x [m], y [m], yaw [rad]).
+            q_init: IK warm start, (n,) or (N, n) [rad] (default: rest posture).
+            backend: the IK solver, ``"drake"`` or ``"batch"`` (see :meth:`solve_ik`).
+        """
+        theta = Placement.coerce(theta)
+        placed = self.placed(theta)
+        ik = self.solve_ik(placed, q_init=q_init, backend=backend)
+        self.evaluations += 1
+        return self.breakdown(placed, ik)
+
+    def evaluate_with_gradient(self, theta, *, q_init=None) -> tuple[CostBreakdown, np.ndarray]:
+        """φ(θ) by the batched solver and its exact gradient dφ/dθ (3,) [1/m, 1/m, 1/rad].
+
+        The IK answers q*(θ) are differentiated implicitly (the soft-IK optimum
+        moves with its targets: dq*/dθ = −H⁻¹ ∂∇_q f/∂θ, see
+        :func:`~drake_collab.batch_ik.ik_sensitivities`) and every term by the
+        chain rule; no extra IK solve is needed. Exact wherever φ is smooth: not
+        where a frame switches to another local optimum of its IK.
+        """
+        theta = Placement.coerce(theta)
+        placed = self.placed(theta)
+        part = placed.robot
+        quats = part.quaternions if self.uses_orientation else None
+        self.frame_solves += part.num_frames
+        self.evaluations += 1
+        answer = self._batch_answer(part.positions, quats, q_init, True)
+        ik = self._as_trajectory_result(answer)
+        breakdown = self.breakdown(placed, ik)
+        return breakdown, self._gradient(theta, placed, ik, answer)
+
+    def _gradient(
+        self, theta: Placement, placed, ik: TrajectoryIkResult, answer: BatchIkResult
+    ) -> np.ndarray:
+        w = self.weights
+        origin = np.array([theta.x, theta.y, 0.0])
+        targets = placed.robot.positions
+        # d p*/dθ (N, 3, 3): translation columns, and ẑ × (p* − origin) for yaw.
+        dp = np.zeros((len(targets), 3, 3))
+        dp[:, 0, 0] = dp[:, 1, 1] = 1.0
+        dp[:, 0, 2] = -(targets[:, 1] - origin[1])
+        dp[:, 1, 2] = targets[:, 0] - origin[0]
+        # The target orientations turn about world z with yaw: δω* = ẑ δyaw.
+        dq = np.einsum("nik,nkj->nij", answer.dq_dp, dp)
+        if self.uses_orientation:
+            dq[:, :, 2] += answer.dq_domega[:, :, 2]
+        J_w, J_v = answer.jacobian[:, :3, :], answer.jacobian[:, 3:, :]
+        d_reached = np.einsum("nik,nkj->nij", J_v, dq)
+        error = targets - ik.reached_positions
+        grad = 2.0 * w.accuracy * np.einsum("ni,nij->j", error, dp - d_reached)
+        if self.uses_orientation:
+            # d(angle²) = 2 rᵀ (δω_reached − δω*), r = log(R_reached R*ᵀ) in world.
+            R_target = Rotation.from_quat(placed.robot.quaternions, scalar_first=True)
+            R_reached = Rotation.from_matrix(answer.reached_rotations)
+            r = (R_reached * R_target.inv()).as_rotvec()
+            d_omega = np.einsum("nik,nkj->nij", J_w, dq)
+            d_omega[:, 2, 2] -= 1.0
+            grad += 2.0 * w.orientation * np.einsum("ni,nij->j", r, d_omega)
+        lo, hi = self.robot.lower_limits, self.robot.upper_limits
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        half = np.where(finite, 0.5 * (hi - lo), 1.0)
+        mid = np.where(finite, 0.5 * (hi + lo), 0.0)
+        slope = np.where(finite, 2.0 * (ik.q - mid) / half**2, 0.0)
+        grad += w.joints * np.einsum("ni,nij->j", slope, dq)
+        grad += 2.0 * w.workspace * np.einsum("ni,nij->j", targets - self.x_center, dp)
+        x_star = placed.human.positions[0]
+        dx_star = np.array(
+            [
+                [1.0, 0.0, -(x_star[1] - origin[1])],
+                [0.0, 1.0, x_star[0] - origin[0]],
+                [0.0, 0.0, 0.0],
+            ]
+        )
+        grad_log = self.workspace_model.log_density_gradient(x_star[None])[0]
+        if self.weights.human_term == "density":
+            grad_log = grad_log * float(self.workspace_model.density(x_star[None])[0])
+        grad -= w.human * grad_log @ dx_star
+        return grad
+
+    def __call__(self, theta) -> float:
+        return self.evaluate(theta).total

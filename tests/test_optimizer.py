@@ -1,0 +1,227 @@
+"""Placement optimisation: the paper's acceptance cases, kept small (≤ 40 frames, ≤ 3 restarts)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_collab import (
+    CollaborativeDemo,
+    ConfigError,
+    CostWeights,
+    HumanWorkspaceModel,
+    InvalidInputError,
+    NotFittedError,
+    Placement,
+    PlacementBounds,
+    PlacementCost,
+    PlacementResult,
+    PlacementWarning,
+    Trajectory,
+    finite_difference_gradient,
+    optimize_placement,
+    synthetic,
+)
+
+FAST = dict(restarts=2, max_iterations=25, progress=False)
+
+
+def _to_demo_frame(points_W, theta: Placement):
+    """Inverse of the placement: p_D = Rz(−yaw)·(p_W − (x, y, 0))."""
+    c, s = np.cos(theta.yaw), np.sin(theta.yaw)
+    d = points_W - [theta.x, theta.y, 0.0]
+    return np.c_[c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]]
+
+
+def _recovery_problem(robot, num=30):
+    """A robot part from FK of a smooth joint path, expressed in a demo frame at a known θ."""
+    theta_true = Placement(0.35, -0.25, 0.8)
+    s = np.linspace(0, 1, num)[:, None]
+    q_path = robot.rest_posture + 0.35 * np.sin(np.pi * s) * np.array(
+        [1.0, 0.4, -0.5, 0.5, 0.3, -0.5, 0.2]
+    )
+    p_W = np.array([robot.end_effector_pose(q).translation() for q in q_path])
+    times = np.linspace(0.0, 1.5, num)
+    human_start_W = np.array([1.05, 0.15, 1.0])
+    human_W = human_start_W + np.linspace(0, 1, num)[:, None] * (p_W[num // 2] - human_start_W)
+    demo = CollaborativeDemo(
+        Trajectory(times, _to_demo_frame(human_W, theta_true)),
+        Trajectory(times, _to_demo_frame(p_W, theta_true)),
+        name="recovery",
+    )
+    rng = np.random.default_rng(3)
+    model = HumanWorkspaceModel(n_components=1, random_state=0).fit(
+        rng.normal(human_start_W[:2], 0.06, size=(300, 2))
+    )
+    return demo, model, human_start_W
+
+
+@pytest.fixture(scope="module")
+def recovery(iiwa):
+    demo, model, human_start = _recovery_problem(iiwa)
+    weights = CostWeights(human=2.0, human_term="log_density")
+    result = optimize_placement(demo, model, iiwa, weights=weights, seed=1, **FAST)
+    return demo, model, human_start, weights, result
+
+
+def test_recovery_reaches_every_frame_and_puts_the_human_where_humans_work(recovery):
+    _, model, human_start, _, result = recovery
+    assert result.reachable.all()
+    assert result.position_error.max() < 5e-3
+    x_star = result.placed_demo.human.positions[0]
+    assert np.linalg.norm(x_star[:2] - model.means_[0]) < 0.10
+
+
+def test_result_views_and_round_trip(recovery, tmp_path):
+    demo, _, _, _, result = recovery
+    assert result.q.shape == (demo.num_frames, 7)
+    assert len(result.history) == 2
+    for path in result.history:
+        assert np.all(np.diff(path.costs) <= 1e-12)  # descent never goes up
+    assert result.cost.total == pytest.approx(min(h.final_cost for h in result.history))
+    traj = result.joint_trajectory()
+    assert isinstance(traj, PiecewisePolynomial)
+    np.testing.assert_allclose(traj.value(result.times[7]).ravel(), result.q[7], atol=1e-12)
+    check = result.velocity_check()
+    manual = np.abs(np.gradient(result.q, result.times, axis=0)) / result.velocity_limits
+    np.testing.assert_allclose(check.max_ratio, manual.max(axis=0))
+    path = result.save(tmp_path / "result.npz")
+    loaded = PlacementResult.load(path)
+    assert loaded.theta == result.theta
+    np.testing.assert_array_equal(loaded.q, result.q)
+    assert loaded.cost.as_dict() == result.cost.as_dict()
+    assert [h.stop_reason for h in loaded.history] == [h.stop_reason for h in result.history]
+    np.testing.assert_array_equal(
+        loaded.placed_demo.robot.positions, result.placed_demo.robot.positions
+    )
+    with pytest.raises(InvalidInputError, match="exists"):
+        result.save(path)
+    assert "theta*" in result.summary()
+
+
+def test_finite_difference_gradient_matches_a_brute_force_difference(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    cost = PlacementCost(iiwa, demo, model, weights=CostWeights(human_term="log_density"))
+    theta = np.array([0.3, -0.2, 0.7])
+    steps = np.array([1e-3, 1e-3, 1e-3])
+    grad, count = finite_difference_gradient(cost, theta, steps)
+    assert count == 6
+    # Brute force: a least-squares slope through 9 points on each axis.
+    for i in range(3):
+        offsets = np.linspace(-4e-3, 4e-3, 9)
+        values = []
+        for d in offsets:
+            t = theta.copy()
+            t[i] += d
+            values.append(cost(t))
+        slope = np.polyfit(offsets, values, 2)[1]
+        assert grad[i] == pytest.approx(slope, rel=2e-2, abs=1e-3 * max(1.0, abs(slope)))
+
+
+def test_workspace_adaptation_puts_the_human_on_the_free_side(iiwa):
+    demo = synthetic.handover(rate_hz=15.0, seed=0)
+    for cell in (synthetic.Cell.table_left(), synthetic.Cell.table_right()):
+        points = synthetic.workspace_recording(cell, num_points=800, seed=0)
+        model = HumanWorkspaceModel(random_state=0).fit(points)
+        result = optimize_placement(
+            demo, model, iiwa, restarts=3, seed=0, max_iterations=30, progress=False
+        )
+        x_star = result.placed_demo.human.positions[0]
+        table_y = cell.tables[0].center[1]
+        assert result.reachable.all(), cell.name
+        assert cell.is_free(x_star[:2]), (cell.name, x_star)
+        # The free side is the one away from the table.
+        assert np.sign(x_star[1] - 0.0) != np.sign(table_y) or abs(x_star[1]) < 0.2, cell.name
+
+
+def test_circle_from_three_places_maps_to_one_robot_motion(iiwa):
+    """The paper's 4.2.1: where the person drew the circle does not matter."""
+    placed_paths = []
+    model = HumanWorkspaceModel(n_components=1, random_state=0).fit(
+        np.random.default_rng(0).normal([1.0, 0.0], 0.05, size=(300, 2))
+    )
+    for center, heading in (
+        ((2.0, 1.0, 1.0), 0.3),
+        ((-1.5, 0.5, 1.0), 2.0),
+        ((0.2, -3.0, 1.0), -1.2),
+    ):
+        circle = synthetic.circle(
+            center=center, radius=0.12, heading=heading, duration=3.0, rate_hz=8.0
+        )
+        # The demonstrator stands 0.45 m behind the circle's plane.
+        back = np.array([np.cos(heading), np.sin(heading), 0.0])
+        body = Trajectory(
+            circle.times, np.tile(np.array(center) - 0.45 * back, (circle.num_frames, 1))
+        )
+        demo = CollaborativeDemo(body, circle)
+        weights = CostWeights(human=2.0, human_term="log_density")
+        result = optimize_placement(
+            demo, model, iiwa, weights=weights, restarts=3, seed=0, progress=False
+        )
+        assert result.reachable.all()
+        placed_paths.append(result.placed_demo.robot.positions)
+    for other in placed_paths[1:]:
+        assert np.abs(other - placed_paths[0]).max() < 0.01
+
+
+def test_same_seed_same_result_and_several_seeds_valid(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=10)
+    runs = [
+        optimize_placement(demo, model, iiwa, seed=s, restarts=1, max_iterations=8, progress=False)
+        for s in (5, 5, 6, 7)
+    ]
+    np.testing.assert_array_equal(runs[0].theta.to_array(), runs[1].theta.to_array())
+    assert runs[0].cost.total == runs[1].cost.total
+    for run in runs:
+        assert np.isfinite(run.cost.total)
+        assert np.all(run.history[0].costs[1:] <= run.history[0].costs[:-1])
+
+
+def test_callback_can_stop_the_run(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=6)
+    seen = []
+
+    def callback(restart, iteration, theta, cost):
+        seen.append((restart, iteration, theta, cost))
+        return len(seen) < 2
+
+    result = optimize_placement(demo, model, iiwa, restarts=3, callback=callback, progress=False)
+    assert len(seen) == 2
+    assert len(result.history) == 1
+    assert result.history[0].stop_reason == "callback"
+    assert isinstance(seen[0][2], Placement)
+
+
+def test_out_of_reach_everywhere_says_so(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=5)
+    far = CollaborativeDemo(demo.human, Trajectory(demo.times, demo.robot.positions + [0, 0, 3.0]))
+    bounds = PlacementBounds(x=(-0.5, 0.5), y=(-0.5, 0.5))
+    with pytest.warns(PlacementWarning, match="out of reach"):
+        result = optimize_placement(
+            far, model, iiwa, bounds=bounds, restarts=1, max_iterations=3, progress=False
+        )
+    assert not result.reachable.any()
+    assert np.isfinite(result.cost.total)
+
+
+def test_bad_inputs(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=5)
+    with pytest.raises(InvalidInputError, match="time"):
+        CollaborativeDemo(demo.human, demo.robot.resample(7.0))
+    with pytest.raises(NotFittedError):
+        optimize_placement(demo, HumanWorkspaceModel(), iiwa, progress=False)
+    with pytest.raises(InvalidInputError):
+        Trajectory(demo.times, np.where(np.arange(15).reshape(5, 3) == 4, np.nan, 1.0))
+    with pytest.raises(InvalidInputError, match="finite"):
+        PlacementCost(iiwa, demo, model).evaluate(Placement(0, 0, 0).to_array() * np.nan)
+    with pytest.raises(ConfigError, match="method"):
+        optimize_placement(demo, model, iiwa, method="fastest", progress=False)
+    with pytest.raises(InvalidInputError, match="restarts"):
+        optimize_placement(demo, model, iiwa, restarts=0, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(InvalidInputError, match="lo < hi"):
+            PlacementBounds(x=(1.0, -1.0))
