@@ -213,6 +213,33 @@ class PlacementCost:
         self.evaluations = 0
         self.frame_solves = 0
 
+    @classmethod
+    def for_result(cls, result, *, robot: Robot, workspace_model) -> "PlacementCost":
+        """The cost a :class:`~drake_collab.PlacementResult` was optimised with.
+
+        The demonstration is the result's placed one moved back by θ*, and the
+        weights, IK settings, offsets and workspace centre come from the
+        result's metadata; ``robot`` and ``workspace_model`` must be the ones
+        used (they are not stored in the result).
+        """
+        meta = result.metadata
+        theta = result.theta
+        z_offset = float(meta.get("z_offset", 0.0))
+        c, s = np.cos(theta.yaw), np.sin(theta.yaw)
+        back = Placement(-(c * theta.x + s * theta.y), s * theta.x - c * theta.y, -theta.yaw)
+        demo = result.placed_demo.transformed(back, z_offset=-z_offset)
+        tool = meta.get("tool_offset")
+        return cls(
+            robot,
+            demo,
+            workspace_model,
+            weights=CostWeights(**meta["weights"]) if "weights" in meta else None,
+            ik_config=IkConfig(**meta["ik_config"]) if "ik_config" in meta else None,
+            tool_offset=None if tool is None else RigidTransform(np.asarray(tool)),
+            x_center=meta.get("x_center"),
+            z_offset=z_offset,
+        )
+
     @property
     def num_frames(self) -> int:
         return self.demo.num_frames

@@ -19,7 +19,7 @@ import os
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -515,7 +515,17 @@ def optimize_placement(
         velocity_limits=robot.velocity_limits.copy(),
         robot_name=robot.name,
         method=method,
-        metadata={"seed": int(seed), "restarts": int(restarts), "workers": workers},
+        metadata={
+            "seed": int(seed),
+            "restarts": int(restarts),
+            "workers": workers,
+            # What it takes to evaluate the same φ again (plots, reports).
+            "weights": asdict(cost.weights),
+            "ik_config": asdict(cost.ik_config),
+            "z_offset": cost.z_offset,
+            "x_center": cost.x_center.tolist(),
+            "tool_offset": None if tool_offset is None else tool_offset.GetAsMatrix4().tolist(),
+        },
     )
     warn_unreachable(result)
     return result

@@ -225,3 +225,15 @@ def test_bad_inputs(iiwa):
         warnings.simplefilter("error")
         with pytest.raises(InvalidInputError, match="lo < hi"):
             PlacementBounds(x=(1.0, -1.0))
+
+
+def test_cost_for_result_reproduces_the_reported_cost(recovery, iiwa, tmp_path):
+    from drake_collab.optimizer import final_evaluation
+
+    _, model, _, _, result = recovery
+    loaded = PlacementResult.load(result.save(tmp_path / "r.npz"))
+    cost = PlacementCost.for_result(loaded, robot=iiwa, workspace_model=model)
+    again = final_evaluation(cost, loaded.theta)
+    assert again.total == pytest.approx(result.cost.total, rel=1e-9, abs=1e-9)
+    np.testing.assert_allclose(cost.placed(loaded.theta).robot.positions,
+                               result.placed_demo.robot.positions, atol=1e-12)
