@@ -1100,15 +1100,6 @@ def ik_sensitivities(
     )
 
 
-def _concatenate(results: list[BatchIkResult]) -> BatchIkResult:
-    """One result from several, frame order kept."""
-    def cat(name):
-        parts = [getattr(r, name) for r in results]
-        return None if any(p is None for p in parts) else np.concatenate(parts)
-
-    return BatchIkResult(**{f.name: cat(f.name) for f in fields(BatchIkResult)})
-
-
 def solve_path_batch(
     chain: KinematicChain,
     positions,
@@ -1116,61 +1107,60 @@ def solve_path_batch(
     *,
     q_start=None,
     config: IkConfig | None = None,
-    block_size: int = 10,
     max_jump: float = 0.5,
+    max_sweeps: int = 8,
     sensitivities: bool = False,
 ) -> BatchIkResult:
-    """Soft IK of a path that follows one branch of the arm's IK, as a robot would.
+    """Soft IK of a path that stays on one branch of the arm's IK, as a robot would.
 
     A redundant arm reaches most poses on several branches (elbow, wrist
     flips) with nearly equal soft-IK objectives; frames solved independently
-    from one seed may settle on different ones, and the joint path jumps.
-    Drake's sequential :func:`drake_collab.solve_trajectory_ik` avoids that by
-    seeding every frame with the previous answer. This does the same in
-    blocks: the first block starts from ``q_start``, every other block (all its
-    frames at once) from the last answer of the block before; a frame that
-    still jumps by more than ``max_jump`` [rad or m] from its predecessor is
-    re-solved from it, in order, and keeps the re-solve if it lowers the jump.
+    may settle on different ones, and the joint path jumps. The first frame is
+    solved from ``q_start``, then all frames at once from its answer; then,
+    while some frame n jumps by more
+    than ``max_jump`` [rad or m] from frame n − 1, frames n… are solved again,
+    at once, from frame n − 1's answer, and the re-solve is kept if it shrinks
+    that jump (at most ``max_sweeps`` times). Consecutive frames of a recording
+    (≥ 8 Hz) move a joint far less than ``max_jump``.
 
     Args:
         chain: the robot's chain.
         positions: (N, 3) targets [m]; quaternions: (N, 4) (w, x, y, z) or None.
-        q_start: seed of the first block (default: the rest posture).
+        q_start: seed of the first frame (default: the rest posture).
         config: soft-IK weights and tolerances (see :func:`solve_batch`).
-        block_size: frames per block (short enough that a smooth path stays in
-            one basin across a block).
         max_jump: largest joint change between consecutive frames left alone.
+        max_sweeps: re-solves at most.
         sensitivities: also compute dq/d(target) (see :func:`ik_sensitivities`).
     """
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
         raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
-    if int(block_size) < 1 or not max_jump > 0:
-        raise InvalidInputError("block_size must be >= 1 and max_jump > 0")
-    num = len(positions)
+    if not max_jump > 0 or int(max_sweeps) < 0:
+        raise InvalidInputError("max_jump must be > 0 and max_sweeps >= 0")
     quats = None if quaternions is None else np.asarray(quaternions, dtype=float)
     seed = chain.rest_posture if q_start is None else np.asarray(q_start, dtype=float)
 
-    def solve(index, q0):
+    def solve(first, q0):
         return solve_trajectory_batch(
-            chain, positions[index], None if quats is None else quats[index], q0=q0,
+            chain, positions[first:], None if quats is None else quats[first:], q0=q0,
             config=config, neighbour_sweeps=0, sensitivities=sensitivities,
         )
 
-    blocks = []
-    for start in range(0, num, int(block_size)):
-        block = solve(np.arange(start, min(start + int(block_size), num)), seed)
-        blocks.append(block)
-        seed = block.q[-1]
-    result = _concatenate(blocks)
-    for n in range(1, num):
-        jump = np.abs(result.q[n] - result.q[n - 1]).max()
-        if jump <= max_jump:
-            continue
-        retry = solve(np.array([n]), result.q[n - 1])
-        if np.abs(retry.q[0] - result.q[n - 1]).max() < jump:
-            for f in fields(BatchIkResult):
-                value = getattr(result, f.name)
-                if value is not None:
-                    value[n] = getattr(retry, f.name)[0]
+    # The first frame picks the branch; every frame then starts on it.
+    first = solve_batch(chain, positions[:1], None if quats is None else
+                        _quaternions_to_rotations(quats[:1]), seed, config=config)
+    result = solve(0, first.q[0])
+    for _ in range(int(max_sweeps)):
+        jumps = np.abs(np.diff(result.q, axis=0)).max(axis=1)
+        bad = np.flatnonzero(jumps > max_jump)
+        if bad.size == 0:
+            break
+        n = int(bad[0]) + 1
+        retry = solve(n, result.q[n - 1])
+        if np.abs(retry.q[0] - result.q[n - 1]).max() >= jumps[n - 1]:
+            break  # the branch change is real (or the re-solve cannot avoid it)
+        for f in fields(BatchIkResult):
+            value = getattr(result, f.name)
+            if value is not None:
+                value[n:] = getattr(retry, f.name)
     return result
