@@ -16,6 +16,7 @@ from drake_collab.cost import (
     quaternion_angle,
 )
 from drake_collab.demo import CollaborativeDemo
+from drake_collab.descent import DescentConfig, finite_difference_gradient
 from drake_collab.exceptions import (
     ConfigError,
     DataFormatError,
@@ -35,12 +36,7 @@ from drake_collab.ik import (
     solve_ik,
     solve_trajectory_ik,
 )
-from drake_collab.optimizer import (
-    DescentConfig,
-    default_bounds,
-    finite_difference_gradient,
-    optimize_placement,
-)
+from drake_collab.optimizer import default_bounds, final_evaluation, optimize_placement
 from drake_collab.placement import Placement, PlacementBounds, wrap_angle
 from drake_collab.result import PlacementResult, RestartHistory, VelocityCheck
 from drake_collab.robot import Robot, load_robot, models_path, register_package
@@ -84,6 +80,7 @@ __all__ = [
     "RestartHistory",
     "VelocityCheck",
     "default_bounds",
+    "final_evaluation",
     "finite_difference_gradient",
     "joint_limit_term",
     "optimize_placement",

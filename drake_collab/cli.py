@@ -102,6 +102,21 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from drake_collab.report import write_report
+
+    index = write_report(
+        args.result,
+        args.out,
+        workspace=args.workspace,
+        robot=args.robot,
+        cell=args.cell,
+        landscape_resolution=args.resolution,
+    )
+    print(index)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-collab", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"drake-collab {__version__}")
@@ -144,6 +159,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out/handover", help="output folder")
     demo.add_argument("--quick", action="store_true", help="small sizes (for tests)")
     demo.set_defaults(func=_cmd_demo)
+
+    rep = sub.add_parser("report", help="figures, 3-D scene and index.html of a result")
+    rep.add_argument("result", help="result .npz (from optimize or demo)")
+    rep.add_argument("--out", required=True, help="report folder (made if missing)")
+    rep.add_argument(
+        "--workspace",
+        default=None,
+        help="saved model .json or points CSV/NPZ (default: workspace_model.json beside RESULT)",
+    )
+    rep.add_argument("--robot", default="iiwa14", help="iiwa14, lwr4 or a URDF/SDF path")
+    rep.add_argument("--cell", choices=("table_left", "table_right"), default=None,
+                     help="draw this synthetic cell's tables")  # fmt: skip
+    rep.add_argument("--resolution", type=int, default=25, help="landscape grid nodes per axis")
+    rep.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -22,9 +22,10 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_collab.cost import CostWeights, placement_ik_config
+from drake_collab.descent import DescentConfig
 from drake_collab.exceptions import ConfigError
 from drake_collab.ik import IkConfig
-from drake_collab.optimizer import METHODS, DescentConfig
+from drake_collab.optimizer import METHODS
 from drake_collab.placement import PlacementBounds
 
 __all__ = ["BoundsConfig", "Scenario", "ToolOffset", "load_scenario", "save_scenario"]

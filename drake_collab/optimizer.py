@@ -1,17 +1,11 @@
-"""Gradient descent with random restarts over θ = (x, y, yaw): :func:`optimize_placement`.
+"""Random restarts of the descent over θ = (x, y, yaw): :func:`optimize_placement`.
 
-The paper's optimiser: from random starts drawn uniformly in the bounds,
-steepest descent on φ(θ) with central finite-difference gradients, an Armijo
-backtracking line search, θ projected into the bounds (yaw wrapped). The best
-restart wins; every restart's path is kept.
-
-"Steepest" is measured in the metric of point displacements: a change δθ
-moves the demonstration's points by J_i·δθ, and ‖δθ‖²_M = mean_i ‖J_i δθ‖²
-is the mean squared displacement [m²]. Descending along −M⁻¹∇φ makes a metre
-of x and a radian of yaw commensurate (a radian about an origin 3 m away
-moves the points 3 m) and makes the path independent of where the
-demonstration frame's origin happens to be. Step lengths and tolerances are
-RMS displacements in metres.
+The paper's optimiser: random starts drawn uniformly in the bounds, a
+projected descent from each (:mod:`drake_collab.descent`), the best restart
+wins, every restart's path is kept. ``method="paper"`` evaluates φ with Drake's
+IK from the rest posture and central finite differences, as the paper; the
+default evaluates the same φ with the batched solver, its exact gradient,
+BFGS directions and restarts in parallel processes.
 """
 
 import multiprocessing
@@ -27,107 +21,22 @@ from tqdm.auto import tqdm
 
 from drake_collab.cost import CostBreakdown, CostWeights, PlacementCost
 from drake_collab.demo import CollaborativeDemo
+from drake_collab.descent import (
+    DescentConfig,
+    Stopped,
+    descend,
+    displacement_metric,
+    finite_difference_gradient,
+)
 from drake_collab.exceptions import ConfigError, DrakeCollabError, InvalidInputError
 from drake_collab.ik import IkConfig
 from drake_collab.placement import Placement, PlacementBounds
 from drake_collab.result import PlacementResult, RestartHistory, warn_unreachable
 from drake_collab.robot import Robot, load_robot
 
-__all__ = [
-    "DescentConfig",
-    "default_bounds",
-    "displacement_metric",
-    "final_evaluation",
-    "finite_difference_gradient",
-    "optimize_placement",
-]
+__all__ = ["default_bounds", "final_evaluation", "optimize_placement"]
 
 METHODS = ("default", "paper")
-DIRECTIONS = ("auto", "steepest", "bfgs")
-
-
-@dataclass
-class DescentConfig:
-    """Settings of the gradient descent (loadable with ``yaml_load_typed``).
-
-    Attributes:
-        fd_step_xy: central-difference step in x and y [m].
-        fd_step_yaw: central-difference step in yaw [rad].
-        initial_step: RMS point displacement of a restart's first trial step [m].
-        armijo: sufficient-decrease constant c in f(θ⁺) ≤ f(θ) + c·∇f·(θ⁺ − θ).
-        max_backtracks: step halvings before the line search gives up.
-        step_tolerance: stop when a step moves the points by less than this (RMS) [m].
-        cost_tolerance: stop when |f(θ) − f(θ⁺)| ≤ cost_tolerance·max(1, |f(θ)|).
-        direction: ``"steepest"`` (the paper's gradient descent, in the
-            displacement metric) or ``"bfgs"`` (quasi-Newton: the metric is
-            learned from the gradients met, which crosses the long curved
-            valleys of φ in tens of steps instead of hundreds). ``"auto"``:
-            steepest for ``method="paper"``, BFGS otherwise.
-    """
-
-    fd_step_xy: float = 1e-3
-    fd_step_yaw: float = 1e-3
-    initial_step: float = 0.1
-    armijo: float = 1e-4
-    max_backtracks: int = 12
-    step_tolerance: float = 1e-4
-    cost_tolerance: float = 1e-7
-    direction: str = "auto"
-
-    def validate(self) -> "DescentConfig":
-        for name in ("fd_step_xy", "fd_step_yaw", "initial_step", "step_tolerance"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"DescentConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        if not 0 < self.armijo < 1:
-            raise ConfigError(f"DescentConfig.armijo must be in (0, 1), got {self.armijo!r}")
-        if self.max_backtracks < 1 or self.cost_tolerance < 0:
-            raise ConfigError("DescentConfig.max_backtracks must be >= 1, cost_tolerance >= 0")
-        if self.direction not in DIRECTIONS:
-            raise ConfigError(
-                f"DescentConfig.direction must be one of {DIRECTIONS}, got {self.direction!r}"
-            )
-        return self
-
-    @property
-    def steps(self) -> np.ndarray:
-        return np.array([self.fd_step_xy, self.fd_step_xy, self.fd_step_yaw])
-
-
-def finite_difference_gradient(
-    f: Callable[[np.ndarray], float], theta, steps
-) -> tuple[np.ndarray, int]:
-    """Central-difference gradient of f at θ; returns (gradient, evaluations made).
-
-    Args:
-        f: θ (3,) -> cost.
-        theta: (x [m], y [m], yaw [rad]).
-        steps: per-coordinate steps (m, m, rad).
-    """
-    theta = np.asarray(theta, dtype=float)
-    grad = np.zeros_like(theta)
-    for i, h in enumerate(np.asarray(steps, dtype=float)):
-        e = np.zeros_like(theta)
-        e[i] = h
-        grad[i] = (f(theta + e) - f(theta - e)) / (2.0 * h)
-    return grad, 2 * len(theta)
-
-
-def displacement_metric(points_xy: np.ndarray, yaw: float) -> np.ndarray:
-    """M (3, 3) with δθᵀ M δθ the mean squared displacement [m²] of ``points_xy``.
-
-    A point p of the demonstration frame lands at Rz(yaw)·p + (x, y); its
-    Jacobian with respect to θ is [I₂ | Rz(yaw)·(−p_y, p_x)].
-    """
-    c, s = np.cos(yaw), np.sin(yaw)
-    lever = np.c_[-points_xy[:, 1], points_xy[:, 0]]
-    a = lever @ np.array([[c, s], [-s, c]])
-    M = np.eye(3)
-    M[0, 2] = M[2, 0] = a[:, 0].mean()
-    M[1, 2] = M[2, 1] = a[:, 1].mean()
-    M[2, 2] = np.mean(np.sum(points_xy**2, axis=1))
-    # A demonstration shrunk to its origin would not feel yaw at all.
-    M[2, 2] += 1e-6
-    return M
 
 
 def default_bounds(
@@ -170,6 +79,10 @@ class _Evaluator:
             return self.cost.evaluate(theta, q_init=self.rest, backend="drake"), None
         return self.cost.evaluate_with_gradient(theta)
 
+    def bfgs(self, config: DescentConfig) -> bool:
+        """Whether the descent uses BFGS directions ("auto": all but the paper's method)."""
+        return config.direction == "bfgs" or (config.direction == "auto" and self.method != "paper")
+
     def value(self, theta) -> float:
         return self.breakdown(theta)[0].total
 
@@ -177,108 +90,6 @@ class _Evaluator:
         if known is not None:
             return known
         return finite_difference_gradient(self.value, theta, steps)[0]
-
-
-class _Stop(Exception):
-    """The user's callback asked to stop."""
-
-
-def _bfgs_update(inverse_hessian, previous, theta, grad, M, bounds):
-    """The BFGS inverse-Hessian estimate after the step previous → θ (None: none yet)."""
-    if previous is None:
-        return inverse_hessian
-    s = _step(previous[0], theta, bounds)
-    y = grad - previous[1]
-    sy = float(s @ y)
-    if sy <= 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
-        return inverse_hessian  # no positive curvature along the step: keep the estimate
-    if inverse_hessian is None:
-        # First estimate: the metric's inverse, scaled to the curvature met.
-        H0 = np.linalg.inv(M)
-        inverse_hessian = H0 * sy / float(y @ H0 @ y)
-    rho = 1.0 / sy
-    V = np.eye(3) - rho * np.outer(s, y)
-    return V @ inverse_hessian @ V.T + rho * np.outer(s, s)
-
-
-def _step(theta_from, theta_to, bounds) -> np.ndarray:
-    s = np.asarray(theta_to, float) - np.asarray(theta_from, float)
-    if bounds.yaw_is_free:
-        s[2] = np.remainder(s[2] + np.pi, 2 * np.pi) - np.pi
-    return s
-
-
-def _descend(evaluator, theta0, bounds, config, max_iterations, on_iteration):
-    """One restart of projected descent (steepest or BFGS) with Armijo backtracking."""
-    bfgs = config.direction == "bfgs" or (
-        config.direction == "auto" and evaluator.method != "paper"
-    )
-    theta = bounds.project(theta0)
-    current, current_grad = evaluator.breakdown(theta)
-    thetas, costs = [theta.copy()], [current.total]
-    step = config.initial_step
-    reason = "max_iterations"
-    inverse_hessian = None
-    previous = None  # (θ, ∇φ) of the last iterate, for the BFGS update
-    for iteration in range(max_iterations):
-        grad = evaluator.gradient(theta, current_grad, config.steps)
-        norm = float(np.linalg.norm(grad))
-        if not np.isfinite(norm):
-            reason = "non-finite gradient"
-            break
-        if norm == 0.0:
-            reason = "zero gradient"
-            break
-        M = displacement_metric(evaluator.points_xy, theta[2])
-        if bfgs:
-            inverse_hessian = _bfgs_update(inverse_hessian, previous, theta, grad, M, bounds)
-        direction = None if inverse_hessian is None else -inverse_hessian @ grad
-        if direction is None or grad @ direction >= 0:
-            inverse_hessian = None  # none yet, or lost its way: start again from the metric
-            direction = -np.linalg.solve(M, grad)
-        previous = (theta.copy(), grad.copy())
-        length = float(np.sqrt(direction @ M @ direction))
-        # Steepest descent has no natural step length; BFGS has one (1) once
-        # it has learned the curvature.
-        alpha = step / length if inverse_hessian is None else min(1.0, 4 * step / length)
-        accepted = None
-        for _ in range(config.max_backtracks):
-            trial_theta = bounds.project(theta + alpha * direction)
-            delta = _step(theta, trial_theta, bounds)
-            moved = float(np.sqrt(delta @ M @ delta))
-            if moved < config.step_tolerance:
-                break
-            trial, trial_grad = evaluator.breakdown(trial_theta)
-            if trial.total <= current.total + config.armijo * float(grad @ delta):
-                accepted = (trial_theta, trial, trial_grad, delta)
-                break
-            alpha *= 0.5
-        if accepted is None and inverse_hessian is not None:
-            # The curvature learned elsewhere (say, far out of reach, where φ
-            # is a steep bowl) can shrink the step to nothing here: forget it
-            # and try the metric's steepest descent before giving up.
-            inverse_hessian, previous = None, None
-            step = config.initial_step
-            continue
-        if accepted is None:
-            reason = "step below tolerance"
-            break
-        trial_theta, trial, trial_grad, delta = accepted
-        decrease = current.total - trial.total
-        theta, current, current_grad = trial_theta, trial, trial_grad
-        thetas.append(theta.copy())
-        costs.append(current.total)
-        # Try twice the accepted step next time: the step adapts both ways.
-        step = max(2.0 * moved, 10 * config.step_tolerance)
-        if on_iteration(iteration, theta, current.total) is False:
-            raise _Stop(RestartHistory(np.array(thetas), np.array(costs), "callback"), current)
-        if moved < config.step_tolerance:
-            reason = "step below tolerance"
-            break
-        if decrease <= config.cost_tolerance * max(1.0, abs(costs[-2])):
-            reason = "cost change below tolerance"
-            break
-    return RestartHistory(np.array(thetas), np.array(costs), reason), current
 
 
 @dataclass
@@ -320,8 +131,16 @@ def _restarts_in_series(evaluator, starts, bounds, descent, max_iterations, call
             return True
 
         try:
-            path, final = _descend(evaluator, theta0, bounds, descent, max_iterations, on_iteration)
-        except _Stop as stop:
+            path, final = descend(
+                evaluator,
+                theta0,
+                bounds,
+                descent,
+                max_iterations,
+                on_iteration,
+                bfgs=evaluator.bfgs(descent),
+            )
+        except Stopped as stop:
             runs.append(_Run(*stop.args))
             break
         bar.update(max_iterations - done)
@@ -335,8 +154,14 @@ def _worker(evaluator, jobs, bounds, descent, max_iterations, queue) -> None:
         for index, theta0 in jobs:
             cost = evaluator.cost
             evaluations, solves = cost.evaluations, cost.frame_solves
-            path, final = _descend(
-                evaluator, theta0, bounds, descent, max_iterations, lambda *args: True
+            path, final = descend(
+                evaluator,
+                theta0,
+                bounds,
+                descent,
+                max_iterations,
+                lambda *args: True,
+                bfgs=evaluator.bfgs(descent),
             )
             run = _Run(path, final, cost.evaluations - evaluations, cost.frame_solves - solves)
             queue.put((index, run, None))

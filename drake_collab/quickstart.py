@@ -2,7 +2,8 @@
 
 A synthetic two-person handover and a recording of where people work in the
 cell (both seeded) go through :func:`~drake_collab.optimize_placement` with the
-iiwa14. The inputs, the result and its summary are written under the output
+iiwa14. The inputs, the result, its summary, the joint trajectory and a report
+(figures, a 3-D scene, ``report/index.html``) are written under the output
 folder, so that ``drake-collab optimize`` can be run on the same files.
 """
 
@@ -35,13 +36,16 @@ def write_joint_csv(
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
 
 
-def run_handover_demo(out_dir, *, quick: bool = False, progress: bool = True) -> PlacementResult:
+def run_handover_demo(
+    out_dir, *, quick: bool = False, progress: bool = True, report: bool = True
+) -> PlacementResult:
     """Place the synthetic handover in the table-left cell; write everything to ``out_dir``.
 
     Args:
         out_dir: output folder (made if missing; files the demo wrote before are replaced).
         quick: 15 Hz and 2 restarts instead of 60 Hz and 8 (for tests).
         progress: show the progress bar.
+        report: also write the report (figures, 3-D scene, index.html) to ``out_dir/report``.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -68,4 +72,15 @@ def run_handover_demo(out_dir, *, quick: bool = False, progress: bool = True) ->
         result.position_error,
         result.orientation_error,
     )
+    if report:
+        from drake_collab.report import write_report
+
+        write_report(
+            out_dir / "result.npz",
+            out_dir / "report",
+            robot=robot,
+            cell=cell,
+            workspace=out_dir / "workspace_model.json",
+            landscape_resolution=7 if quick else 21,
+        )
     return result

@@ -18,6 +18,7 @@ from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, DensityMixin
 from sklearn.mixture import GaussianMixture
 from sklearn.utils import check_array
+from threadpoolctl import threadpool_limits
 
 from drake_collab.exceptions import DataFormatError, InvalidInputError, NotFittedError
 
@@ -145,16 +146,19 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
                 )
             grid = [int(self.n_components)]
         models, bic = [], []
-        for k in grid:
-            gm = GaussianMixture(
-                n_components=k,
-                covariance_type=self.covariance_type,
-                reg_covar=self.reg_covar,
-                n_init=self.n_init,
-                random_state=self.random_state,
-            ).fit(P)
-            models.append(gm)
-            bic.append(gm.bic(P))
+        # EM on 2-3 coordinates is all tiny matrix products: BLAS threads only
+        # contend (measured 5.4 s with them vs 0.1 s without on a loaded machine).
+        with threadpool_limits(limits=1):
+            for k in grid:
+                gm = GaussianMixture(
+                    n_components=k,
+                    covariance_type=self.covariance_type,
+                    reg_covar=self.reg_covar,
+                    n_init=self.n_init,
+                    random_state=self.random_state,
+                ).fit(P)
+                models.append(gm)
+                bic.append(gm.bic(P))
         best = int(np.argmin(bic))
         gm = models[best]
         self.weights_ = np.array(gm.weights_, dtype=float)
