@@ -13,7 +13,7 @@ import os
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -25,7 +25,6 @@ from drake_collab.descent import (
     DescentConfig,
     Stopped,
     descend,
-    displacement_metric,
     finite_difference_gradient,
 )
 from drake_collab.exceptions import ConfigError, DrakeCollabError, InvalidInputError
@@ -54,22 +53,24 @@ class _Evaluator:
     * ``"paper"``: every evaluation builds and solves each frame's Drake
       ``InverseKinematics`` program from the rest posture.
     * ``"default"``: the batched solver of the same soft-IK objective along
-      the path (the first frame from the rest posture, each block of frames
-      from the answer before it, as a robot following the path would), and
-      the exact gradient by implicit differentiation of the IK answers (no
-      extra solves) instead of six more evaluations for central differences.
-
-    Both make φ a function of θ alone. (Warm starts from the answers at a
-    nearby θ were measured 2× faster per evaluation, but they make φ depend
-    on the path the descent took: frames settle on other branches of the
-    redundant arm's IK, and restarts that should meet stop centimetres apart.)
+      the path (the first frame from the rest posture, then every frame from
+      its answer, as a robot following the path would), and the exact
+      gradient by implicit differentiation of the IK answers (no extra
+      solves) instead of six more evaluations for central differences.
+    * ``warm=True`` (the default method's keyframe stage): every evaluation
+      starts each frame from its answer at the last accepted θ. About 3× fewer
+      solver iterations, but φ then depends on the path the descent took
+      (frames can drift onto another branch of the redundant arm's IK while
+      the demonstration is partly out of reach), so it only finds the basin:
+      the refinement on all frames starts cold.
     """
 
-    def __init__(self, cost: PlacementCost, method: str):
+    def __init__(self, cost: PlacementCost, method: str, *, warm: bool = False):
         self.cost = cost
         self.method = method
-        self.backend = "drake" if method == "paper" else "batch"
+        self.warm = warm and method != "paper"
         self.rest = np.tile(cost.robot.rest_posture, (cost.num_frames, 1))
+        self.q_accepted = None
         demo = cost.demo
         self.points_xy = np.vstack([demo.robot.positions[:, :2], demo.human.positions[:, :2]])
 
@@ -77,7 +78,12 @@ class _Evaluator:
         """φ(θ) and, where the method has it for free, dφ/dθ (else None)."""
         if self.method == "paper":
             return self.cost.evaluate(theta, q_init=self.rest, backend="drake"), None
-        return self.cost.evaluate_with_gradient(theta)
+        return self.cost.evaluate_with_gradient(theta, q_init=self.q_accepted)
+
+    def accept(self, breakdown: CostBreakdown | None) -> None:
+        """The descent moved to the θ of ``breakdown`` (None: a new restart)."""
+        if self.warm:
+            self.q_accepted = None if breakdown is None else breakdown.ik.q
 
     def bfgs(self, config: DescentConfig) -> bool:
         """Whether the descent uses BFGS directions ("auto": all but the paper's method)."""
@@ -100,6 +106,25 @@ class _Run:
     final: CostBreakdown
     evaluations: int = 0
     frame_solves: int = 0
+
+    @property
+    def stopped(self) -> bool:
+        return self.history.stop_reason == "callback"
+
+    def refined_by(self, fine: "_Run") -> "_Run":
+        """This keyframe run continued by its full-resolution refinement."""
+        path = RestartHistory(
+            np.vstack([self.history.thetas, fine.history.thetas[1:]]),
+            np.concatenate([self.history.costs, fine.history.costs[1:]]),
+            f"{self.history.stop_reason}; refined on all frames: {fine.history.stop_reason}",
+            coarse_iterates=len(self.history.costs),
+        )
+        return _Run(
+            path,
+            fine.final,
+            self.evaluations + fine.evaluations,
+            self.frame_solves + fine.frame_solves,
+        )
 
 
 def _worker_count(workers, restarts: int, callback) -> int:
@@ -202,6 +227,45 @@ def _restarts_in_processes(evaluator, starts, bounds, descent, max_iterations, w
     return runs
 
 
+def _restarts(evaluator, starts, bounds, descent, max_iterations, workers, callback, bar):
+    if workers > 1:
+        return _restarts_in_processes(
+            evaluator, starts, bounds, descent, max_iterations, min(workers, len(starts)), bar
+        )
+    return _restarts_in_series(evaluator, starts, bounds, descent, max_iterations, callback, bar)
+
+
+def _keyframe_cost(cost: PlacementCost, keyframes: int | None) -> PlacementCost | None:
+    """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
+
+    None when there are too few frames for it to pay (N < 1.5 × keyframes).
+    The human term depends only on the first frame, which is always kept.
+    """
+    demo = cost.demo
+    if keyframes is None or demo.num_frames < 1.5 * int(keyframes):
+        return None
+    index = np.unique(np.round(np.linspace(0, demo.num_frames - 1, int(keyframes))).astype(int))
+    scale = demo.num_frames / len(index)
+    w = cost.weights
+    weights = replace(
+        w,
+        accuracy=w.accuracy * scale,
+        orientation=w.orientation * scale,
+        joints=w.joints * scale,
+        workspace=w.workspace * scale,
+    )
+    return PlacementCost(
+        cost.robot,
+        demo.resample_at(demo.times[index]),
+        cost.workspace_model,
+        weights=weights,
+        ik_config=cost.ik_config,
+        tool_offset=cost.tool_offset,
+        x_center=cost.x_center,
+        z_offset=cost.z_offset,
+    )
+
+
 def final_evaluation(cost: PlacementCost, theta) -> CostBreakdown:
     """φ(θ) as every method reports it: Drake's IK polishing the batched path solve.
 
@@ -232,6 +296,8 @@ def optimize_placement(
     descent: DescentConfig | None = None,
     method: str = "default",
     workers: int | None = None,
+    keyframes: int | None = 40,
+    refine: int = 2,
     callback: Callable | None = None,
     progress: bool = True,
 ) -> PlacementResult:
@@ -253,13 +319,21 @@ def optimize_placement(
         x_center: workspace centre p_W [m] (default: the robot's shoulder).
         max_iterations: descent iterations per restart at most.
         descent: finite-difference and line-search settings.
-        method: ``"default"`` (batched soft IK warm-started from the current
-            iterate, Drake polishing the answer at θ*) or ``"paper"`` (every
-            evaluation builds and solves every frame's Drake IK program from the
-            rest posture). Both minimise the same φ.
+        method: ``"default"`` (batched soft IK along the path, exact gradients,
+            BFGS directions, keyframes then all frames, parallel restarts) or
+            ``"paper"`` (every evaluation builds and solves every frame's Drake IK
+            program from the rest posture; central differences; steepest
+            descent). Both minimise the same φ and report
+            :func:`final_evaluation` at θ*.
         workers: processes the restarts are shared among (default: the number
             of cores, at most the number of restarts); 1 runs in this process.
             Needs the ``fork`` start method (Linux); elsewhere runs serially.
+        keyframes: default method only: the restarts descend on φ evaluated on
+            this many evenly spread frames (frame sums scaled to all frames),
+            then the ``refine`` best continue on every frame, so θ* is a local
+            optimum of the full φ. None (or fewer than 1.5 × keyframes frames)
+            searches on every frame throughout.
+        refine: how many keyframe restarts are finished on every frame.
         callback: ``callback(restart, iteration, theta: Placement, cost: float)``;
             returning False stops the whole run (the best so far is returned).
             A callback runs the restarts in this process (workers = 1).
@@ -267,6 +341,10 @@ def optimize_placement(
     """
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    if keyframes is not None and int(keyframes) < 2 or int(refine) < 1:
+        raise InvalidInputError(
+            f"keyframes must be >= 2 (or None) and refine >= 1, got {keyframes}, {refine}"
+        )
     if int(restarts) < 1 or int(max_iterations) < 0:
         raise InvalidInputError(
             f"restarts must be >= 1 and max_iterations >= 0, got {restarts}, {max_iterations}"
@@ -286,8 +364,8 @@ def optimize_placement(
     bounds = bounds or default_bounds(robot, demo, z_offset=z_offset)
     rng = np.random.default_rng(seed)
     starts = [bounds.sample(rng) for _ in range(int(restarts))]
-    evaluator = _Evaluator(cost, method)
     workers = _worker_count(workers, len(starts), callback)
+    coarse = _keyframe_cost(cost, keyframes) if method != "paper" else None
     started = time.perf_counter()
     bar = tqdm(
         total=len(starts) * max_iterations,
@@ -301,23 +379,38 @@ def optimize_placement(
     # parallelism that pays.
     limits = threadpool_limits(limits=1)
     try:
-        if workers > 1:
-            runs = _restarts_in_processes(
-                evaluator, starts, bounds, descent, max_iterations, workers, bar
+        search = _Evaluator(coarse or cost, method, warm=coarse is not None)
+        runs = _restarts(search, starts, bounds, descent, max_iterations, workers, callback, bar)
+        if coarse is not None and not any(run.stopped for run in runs):
+            # Finish the most promising restarts on every frame: θ* is a local
+            # optimum of the full-resolution φ, whatever the keyframes said.
+            ranked = np.argsort([run.final.total for run in runs])[:refine]
+            bar.reset(total=len(ranked) * max_iterations)
+            fine = _restarts(
+                _Evaluator(cost, method),
+                [runs[i].history.thetas[-1] for i in ranked],
+                bounds,
+                descent,
+                max_iterations,
+                workers,
+                None,
+                bar,
             )
+            for i, run in zip(ranked, fine, strict=True):
+                runs[i] = runs[i].refined_by(run)
+            candidates = list(ranked)
         else:
-            runs = _restarts_in_series(
-                evaluator, starts, bounds, descent, max_iterations, callback, bar
-            )
+            candidates = list(range(len(runs)))
     finally:
         bar.close()
         limits.restore_original_limits()
     history = [run.history for run in runs]
-    best = int(np.argmin([run.final.total for run in runs]))
+    best = min(candidates, key=lambda i: runs[i].final.total)
     theta = Placement.from_array(history[best].thetas[-1])
     best_cost = final_evaluation(cost, theta)
-    evaluations = cost.evaluations + sum(run.evaluations for run in runs)
-    frame_solves = cost.frame_solves + sum(run.frame_solves for run in runs)
+    coarse_work = (coarse.evaluations, coarse.frame_solves) if coarse is not None else (0, 0)
+    evaluations = cost.evaluations + coarse_work[0] + sum(run.evaluations for run in runs)
+    frame_solves = cost.frame_solves + coarse_work[1] + sum(run.frame_solves for run in runs)
     wall_time = time.perf_counter() - started
     ik = best_cost.ik
     result = PlacementResult(

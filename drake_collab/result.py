@@ -30,11 +30,15 @@ class RestartHistory:
         thetas: (K, 3) θ = (x [m], y [m], yaw [rad]); row 0 is the random start.
         costs: (K,) φ at those θ.
         stop_reason: why the descent stopped.
+        coarse_iterates: how many of the rows come from the keyframe stage
+            (their costs are the keyframe cost, scaled to all frames); the
+            rows after them are the full-resolution refinement.
     """
 
     thetas: np.ndarray
     costs: np.ndarray
     stop_reason: str = ""
+    coarse_iterates: int = 0
 
     @property
     def final_theta(self) -> Placement:
@@ -186,6 +190,7 @@ class PlacementResult:
             "method": self.method,
             "demo_name": demo.name,
             "stop_reasons": [h.stop_reason for h in self.history],
+            "coarse_iterates": [h.coarse_iterates for h in self.history],
             "metadata": self.metadata,
         }
         arrays = {
@@ -240,11 +245,13 @@ class PlacementResult:
         restart = arrays["history_restart"]
         history = []
         reasons = meta["stop_reasons"]
+        coarse = meta.get("coarse_iterates", [0] * len(reasons))
         for i in range(len(reasons)):
             rows = restart == i
             history.append(
                 RestartHistory(
-                    arrays["history_theta"][rows], arrays["history_cost"][rows], reasons[i]
+                    arrays["history_theta"][rows], arrays["history_cost"][rows], reasons[i],
+                    int(coarse[i]),
                 )
             )
         cost = CostBreakdown(**{k: meta["cost"][k] for k in _TERMS})

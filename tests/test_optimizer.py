@@ -80,7 +80,10 @@ def test_result_views_and_round_trip(recovery, tmp_path):
     assert result.q.shape == (demo.num_frames, 7)
     assert len(result.history) == 2
     for path in result.history:
-        assert np.all(np.diff(path.costs) <= 1e-12)  # descent never goes up
+        # Descent never goes up, within the keyframe stage and within the refinement.
+        k = path.coarse_iterates or len(path.costs)
+        assert np.all(np.diff(path.costs[:k]) <= 1e-12)
+        assert np.all(np.diff(path.costs[k:]) <= 1e-12)
     assert result.cost.total == pytest.approx(min(h.final_cost for h in result.history))
     traj = result.joint_trajectory()
     assert isinstance(traj, PiecewisePolynomial)

@@ -18,7 +18,9 @@ from drake_collab.cli import main
 from drake_collab.io.tabular import save_points
 from drake_collab.report import write_report
 
-FIGURES = ("workspace.png", "convergence.png", "landscape.png", "joints.png", "errors.png")
+FIGURES = (
+    "placement.png", "workspace.png", "convergence.png", "landscape.png", "joints.png", "errors.png"
+)
 HAS_VISUALIZATION = importlib.util.find_spec("drake_collab.visualization") is not None
 FAST = dict(landscape_resolution=3, landscape_margin=0.2)
 
@@ -89,7 +91,8 @@ def test_skipped_figures_are_said_and_stale_ones_removed(inputs, tmp_path, iiwa,
     assert "no human workspace model" in text and "no 3-D view" in text
     for name in ("workspace.png", "landscape.png", "scene.html"):
         assert not (lone / name).exists() and name not in referenced(text)
-    assert {p.name for p in lone.glob("*.png")} == {"convergence.png", "joints.png", "errors.png"}
+    assert {p.name for p in lone.glob("*.png")} == {
+        "placement.png", "convergence.png", "joints.png", "errors.png"}
     assert {p.name for p in lone.glob("*.png")} <= referenced(text)
     assert digests(lone)["result.npz"] == before
 

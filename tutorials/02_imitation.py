@@ -76,7 +76,9 @@ def plot_demonstrations(demos: dict, path: Path) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="4 Hz, 1 restart (tests)")
+    parser.add_argument(
+        "--quick", action="store_true", help="4 Hz, one short restart: a smoke test, not converged"
+    )
     parser.add_argument("--meshcat", action="store_true", help="show take A in a live Meshcat")
     args = parser.parse_args(argv)
     out = Path("out") / NAME
@@ -84,7 +86,9 @@ def main(argv=None) -> None:
 
     # 8 Hz (25 frames over 3 s) is plenty for a slow circle: the cost is a
     # sum over frames, and each frame costs one IK solve per evaluation.
-    rate_hz, restarts, max_iterations = (4.0, 1, 10) if args.quick else (8.0, 3, 100)
+    # Restarts run in parallel (one process per core); with 2 restarts take A
+    # was seen to stop in a local minimum 9 cm off, 4 always agreed.
+    rate_hz, restarts, max_iterations = (4.0, 1, 15) if args.quick else (8.0, 4, 100)
     demos = {name: circle_demo(c, h, rate_hz) for name, (c, h) in TAKES.items()}
     plot_demonstrations(demos, out / "demonstrations.png")
 
