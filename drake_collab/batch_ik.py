@@ -1110,6 +1110,7 @@ def solve_path_batch(
     max_jump: float = 0.5,
     max_sweeps: int = 8,
     sensitivities: bool = False,
+    tolerance: float = 1e-9,
 ) -> BatchIkResult:
     """Soft IK of a path that stays on one branch of the arm's IK, as a robot would.
 
@@ -1131,6 +1132,7 @@ def solve_path_batch(
         max_jump: largest joint change between consecutive frames left alone.
         max_sweeps: re-solves at most.
         sensitivities: also compute dq/d(target) (see :func:`ik_sensitivities`).
+        tolerance: the solver's step tolerance [rad or m] (see :func:`solve_batch`).
     """
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
@@ -1143,12 +1145,13 @@ def solve_path_batch(
     def solve(first, q0):
         return solve_trajectory_batch(
             chain, positions[first:], None if quats is None else quats[first:], q0=q0,
-            config=config, neighbour_sweeps=0, sensitivities=sensitivities,
+            config=config, neighbour_sweeps=0, sensitivities=sensitivities, tolerance=tolerance,
         )
 
     # The first frame picks the branch; every frame then starts on it.
     first = solve_batch(chain, positions[:1], None if quats is None else
-                        _quaternions_to_rotations(quats[:1]), seed, config=config)
+                        _quaternions_to_rotations(quats[:1]), seed, config=config,
+                        tolerance=tolerance)
     result = solve(0, first.q[0])
     for _ in range(int(max_sweeps)):
         jumps = np.abs(np.diff(result.q, axis=0)).max(axis=1)

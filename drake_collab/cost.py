@@ -43,6 +43,10 @@ __all__ = [
 
 _HUMAN_TERMS = ("density", "log_density")
 BACKENDS = ("drake", "batch")
+# Step tolerance [rad] of the batched solver inside φ: measured on the 200-frame
+# handover, 1e-6 instead of 1e-9 changes φ by 2e-7 (of 36) and its gradient by
+# 1e-5 relative, and saves a third of the solver iterations.
+_BATCH_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -293,24 +297,16 @@ class PlacementCost:
         if q_init is not None and np.ndim(q_init) == 2:
             # One seed per frame, every frame on its own.
             return solve_trajectory_batch(
-                self.chain,
-                positions,
-                quats,
-                q0=q_init,
-                config=self.ik_config,
-                neighbour_sweeps=0,
-                sensitivities=sensitivities,
-            )
-        # Along the path, each block seeded by the one before: the branch a
-        # robot following the path stays on, as Drake's sequential solve.
+                self.chain, positions, quats, q0=q_init, config=self.ik_config,
+                neighbour_sweeps=0, sensitivities=sensitivities, tolerance=_BATCH_TOLERANCE,
+            )  # fmt: skip
+        # Along the path (the first frame from q_init or the rest posture, then
+        # every frame from its answer): the branch a robot following the path
+        # stays on.
         return solve_path_batch(
-            self.chain,
-            positions,
-            quats,
-            q_start=q_init,
-            config=self.ik_config,
-            sensitivities=sensitivities,
-        )
+            self.chain, positions, quats, q_start=q_init, config=self.ik_config,
+            sensitivities=sensitivities, tolerance=_BATCH_TOLERANCE,
+        )  # fmt: skip
 
     @staticmethod
     def _as_trajectory_result(answer: BatchIkResult) -> TrajectoryIkResult:

@@ -67,7 +67,8 @@ def plot_demonstrations(demos: dict, path: Path) -> None:
         (line,) = ax.plot(p[:, 0], p[:, 1], linewidth=2, label=f"take {name}")
         ax.plot(*body[:2], "o", color=line.get_color())
         ax.annotate(f"{name}: demonstrator", body[:2], textcoords="offset points", xytext=(6, 6))
-    ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal", title="the three takes as recorded")
+    ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
+           title="the takes as recorded (top view: a vertical circle is a line)")  # fmt: skip
     ax.grid(alpha=0.3)
     ax.legend()
     fig.savefig(path, dpi=120, bbox_inches="tight")

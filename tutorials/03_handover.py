@@ -41,9 +41,9 @@ def main(argv=None) -> None:
 
     # The recorded take: 2 s at 120 Hz with 1 mm mocap noise (about 1 deg on
     # the wrist's orientation). Smooth it first (a 0.1 s Savitzky-Golay window),
-    # or the arm would faithfully reproduce the jitter; then resample: 30 Hz
-    # still samples the reach (about 0.8 s) with 24 frames.
-    rate_hz = 10.0 if args.quick else 30.0
+    # or the arm would faithfully reproduce the jitter; then resample to 60 Hz
+    # (121 frames; the reach, about 0.8 s, gets 48 of them).
+    rate_hz = 10.0 if args.quick else 60.0
     demo = synthetic.handover(seed=0).smoothed(0.1).resample(rate_hz)
     robot = load_robot("iiwa14")
     cells = {"table_left": synthetic.Cell.table_left(), "table_right": synthetic.Cell.table_right()}
@@ -59,7 +59,7 @@ def main(argv=None) -> None:
         started = time.perf_counter()
         results[name] = result = optimize_placement(
             demo, model, robot, seed=0, progress=False,
-            restarts=1 if args.quick else 4, max_iterations=15 if args.quick else 100,
+            restarts=1 if args.quick else 8, max_iterations=15 if args.quick else 100,
         )  # fmt: skip
         print(f"--- {name} ({model.n_components_} Gaussians, "
               f"{time.perf_counter() - started:.1f} s)\n{result.summary()}")  # fmt: skip
