@@ -84,8 +84,15 @@ def main(argv=None) -> dict:
         paper, paper_s = run("paper", demo, model, robot, restarts=restarts,
                              max_iterations=iterations, workers=1)
         describe("paper", paper, paper_s)
+        # The default again, after the long paper run: the machine is shared,
+        # so the ratio uses the mean of the two default runs around it.
+        again, again_s = run("default", demo, model, robot, restarts=restarts,
+                             max_iterations=iterations)
+        describe("default", again, again_s)
+        default_s = 0.5 * (default_s + again_s)
         figures.update(paper_s=paper_s, paper_cost=paper.cost.total,
                        paper_evaluations=paper.evaluations, paper_frame_solves=paper.frame_solves,
+                       default_s=default_s, default_runs_s=[figures["default_s"], again_s],
                        ratio=paper_s / default_s,
                        cost_change=(default.cost.total - paper.cost.total) / abs(paper.cost.total))
         print(f"ratio paper/default: {figures['ratio']:.1f}x; default cost vs paper: "

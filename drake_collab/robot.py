@@ -21,7 +21,14 @@ from pydrake.multibody.tree import Frame, FrameIndex, ModelInstanceIndex
 
 from drake_collab.exceptions import FrameNotFoundError, InvalidInputError, RobotModelError
 
-__all__ = ["Robot", "load_robot", "models_path", "register_package", "SHIPPED_MODELS"]
+__all__ = [
+    "Robot",
+    "SHIPPED_MODELS",
+    "add_robot_model",
+    "load_robot",
+    "models_path",
+    "register_package",
+]
 
 MODELS_PACKAGE = "drake_collab_models"
 
@@ -339,6 +346,52 @@ def _root_body(plant: MultibodyPlant, instance: ModelInstanceIndex):
     return roots
 
 
+def add_robot_model(
+    plant: MultibodyPlant,
+    url: str,
+    *,
+    base_frame: str | None = None,
+    packages: Mapping[str, str | Path] | None = None,
+) -> ModelInstanceIndex:
+    """Parse a robot model into ``plant`` (not finalized) with its base welded to the world.
+
+    Args:
+        plant: a plant still being built (with or without a SceneGraph).
+        url: a URDF/SDF path or a ``package://`` URL (our ``drake_collab_models``
+            is registered).
+        base_frame: the frame welded to the world origin (default: the model's
+            root link; nothing is welded if the model welds itself).
+        packages: extra ROS packages, name -> local folder.
+    """
+    parser = Parser(plant)
+    register_package(parser.package_map(), MODELS_PACKAGE, models_path())
+    for pkg_name, pkg_path in (packages or {}).items():
+        register_package(parser.package_map(), pkg_name, pkg_path)
+    try:
+        if "://" in url:
+            instances = parser.AddModels(url=url)
+        else:
+            path = Path(url)
+            if not path.is_file():
+                raise RobotModelError(f"robot model file not found: {path}")
+            instances = parser.AddModels(file_name=str(path))
+    except RuntimeError as err:
+        raise RobotModelError(f"could not parse robot model {url}: {err}") from err
+    instance = instances[0]
+    if base_frame is not None:
+        try:
+            base = plant.GetFrameByName(base_frame, instance)
+        except RuntimeError as err:
+            raise FrameNotFoundError(f"base frame '{base_frame}' not found in {url}") from err
+        plant.WeldFrames(plant.world_frame(), base, RigidTransform())
+    else:
+        for root in _root_body(plant, instance):
+            if int(root.index()) != int(plant.world_body().index()):
+                plant.WeldFrames(plant.world_frame(), root.body_frame(), RigidTransform())
+                break
+    return instance
+
+
 def load_robot(
     name_or_path: str | Path = "iiwa14",
     *,
@@ -371,32 +424,7 @@ def load_robot(
             "or a path to a URDF/SDF file, or a package:// URL"
         )
     plant = MultibodyPlant(time_step=0.0)
-    parser = Parser(plant)
-    register_package(parser.package_map(), MODELS_PACKAGE, models_path())
-    for pkg_name, pkg_path in (packages or {}).items():
-        register_package(parser.package_map(), pkg_name, pkg_path)
-    try:
-        if "://" in url:
-            instances = parser.AddModels(url=url)
-        else:
-            path = Path(url)
-            if not path.is_file():
-                raise RobotModelError(f"robot model file not found: {path}")
-            instances = parser.AddModels(file_name=str(path))
-    except RuntimeError as err:
-        raise RobotModelError(f"could not parse robot model {url}: {err}") from err
-    instance = instances[0]
-    if base_frame is not None:
-        try:
-            base = plant.GetFrameByName(base_frame, instance)
-        except RuntimeError as err:
-            raise FrameNotFoundError(f"base frame '{base_frame}' not found in {url}") from err
-        plant.WeldFrames(plant.world_frame(), base, RigidTransform())
-    else:
-        for root in _root_body(plant, instance):
-            if int(root.index()) != int(plant.world_body().index()):
-                plant.WeldFrames(plant.world_frame(), root.body_frame(), RigidTransform())
-                break
+    instance = add_robot_model(plant, url, base_frame=base_frame, packages=packages)
     plant.Finalize()
     ee = end_effector or default_ee
     if ee is None:

@@ -56,20 +56,12 @@ from pydrake.geometry import (
     Sphere,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from drake_collab.exceptions import InvalidInputError, NotFittedError, RobotModelError
 from drake_collab.placement import Placement
-from drake_collab.robot import (
-    MODELS_PACKAGE,
-    SHIPPED_MODELS,
-    Robot,
-    _root_body,
-    models_path,
-    register_package,
-)
+from drake_collab.robot import SHIPPED_MODELS, Robot, add_robot_model
 
 __all__ = [
     "OptimizationAnimation",
@@ -224,31 +216,7 @@ def _build_robot_diagram(
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    parser = Parser(plant)
-    register_package(parser.package_map(), MODELS_PACKAGE, models_path())
-    for name, path in (packages or {}).items():
-        register_package(parser.package_map(), name, path)
-    try:
-        if "://" in url:
-            instances = parser.AddModels(url=url)
-        else:
-            if not Path(url).is_file():
-                raise RobotModelError(f"robot model file not found: {url}")
-            instances = parser.AddModels(file_name=url)
-    except RuntimeError as err:
-        raise RobotModelError(f"could not parse robot model {url}: {err}") from err
-    instance = instances[0]
-    if base_frame is not None:
-        try:
-            base = plant.GetFrameByName(base_frame, instance)
-        except RuntimeError as err:
-            raise RobotModelError(f"base frame '{base_frame}' not found in {url}") from err
-        plant.WeldFrames(plant.world_frame(), base, RigidTransform())
-    else:
-        for root in _root_body(plant, instance):
-            if int(root.index()) != int(plant.world_body().index()):
-                plant.WeldFrames(plant.world_frame(), root.body_frame(), RigidTransform())
-                break
+    instance = add_robot_model(plant, url, base_frame=base_frame, packages=packages)
     plant.Finalize()
     params = MeshcatVisualizerParams()
     params.publish_period = 1.0 / frames_per_second

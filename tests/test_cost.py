@@ -157,3 +157,26 @@ def test_errors(iiwa, workspace_model):
         cost.evaluate([0.0, 0.0])
     with pytest.raises(InvalidInputError, match="CollaborativeDemo"):
         PlacementCost(iiwa, demo.robot, workspace_model)
+
+
+@pytest.mark.parametrize("human_term", ["log_density", "density"])
+def test_exact_gradient_matches_central_differences(iiwa, human_term):
+    from drake_collab import finite_difference_gradient, synthetic
+
+    demo = synthetic.handover(seed=0).smoothed(0.1).resample(10.0)
+    cell = synthetic.Cell.table_left()
+    model = HumanWorkspaceModel(random_state=0).fit(
+        synthetic.workspace_recording(cell, num_points=600, seed=0)
+    )
+    cost = PlacementCost(iiwa, demo, model, weights=CostWeights(human_term=human_term))
+    # Reachable, partly reachable, out of reach.
+    for theta in ([0.3, -0.05, -0.2], [0.5, 0.3, 1.0], [1.2, 0.4, 2.0]):
+        theta = np.array(theta)
+        breakdown, grad = cost.evaluate_with_gradient(theta)
+        assert breakdown.total == pytest.approx(cost.evaluate(theta, backend="batch").total)
+
+        def phi(t):
+            return cost.evaluate(t, backend="batch").total
+
+        fd, _ = finite_difference_gradient(phi, theta, [1e-5, 1e-5, 1e-5])
+        np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * max(1.0, np.abs(fd).max()))

@@ -4,8 +4,9 @@ The same human-human handover is placed in two robot cells that differ only
 in where a table stands. Where people work in each cell is learnt from a
 (simulated) recording of a person working there: a Gaussian mixture fitted
 by EM (:class:`drake_collab.HumanWorkspaceModel`). The optimal placement
-then turns the demonstration so that the human partner starts on the free
-side, where people actually stand, while the iiwa still tracks its part.
+then moves and turns the demonstration so that the human partner starts
+where people do work in that cell, while the iiwa still tracks its part: the
+two answers mirror each other as the cells do (y -> -y).
 
 Writes out/03_handover/: placements.png (the two placements side by side),
 workspace_table_<left|right>.png, result_table_<left|right>.npz and .txt
@@ -61,12 +62,17 @@ def main(argv=None) -> None:
             demo, model, robot, seed=0, progress=False,
             restarts=1 if args.quick else 8, max_iterations=15 if args.quick else 100,
         )  # fmt: skip
+        # "joint speed" in the summary: a human hand moves faster than the
+        # iiwa's joints may; above 100 % the robot has to replay the take slower.
         print(f"--- {name} ({model.n_components_} Gaussians, "
               f"{time.perf_counter() - started:.1f} s)\n{result.summary()}")  # fmt: skip
         result.save(out / f"result_{name}.npz", overwrite=True)
         (out / f"result_{name}.txt").write_text(result.summary() + "\n")
 
-    # Paper Figs. 5-6: the human start x* (orange) moves to the table-free side.
+    # Paper Figs. 5-6: same demonstration, mirrored cells, mirrored placements.
+    for name, result in results.items():
+        x, y, _ = result.placed_demo.human.positions[0]
+        print(f"{name}: the human partner starts at x* = ({x:+.2f} m, {y:+.2f} m)")
     plot_placements(results, cells=cells, path=out / "placements.png")
 
     # One Meshcat per view: a Meshcat holds one animation (the arm replaying

@@ -93,9 +93,7 @@ def the_cell_for_people() -> synthetic.Cell:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--quick", action="store_true", help="10 Hz, one short restart: a smoke test"
-    )
+    parser.add_argument("--quick", action="store_true", help="one short restart: a smoke test")
     parser.add_argument("--meshcat", action="store_true", help="keep the viewer open (Ctrl-C)")
     args = parser.parse_args(argv)
     out = Path("out") / NAME
@@ -126,17 +124,16 @@ def main(argv=None) -> None:
     # so the same iiwa on a 0.75 m table would need z_offset = -0.75 there.)
     z_offset = 0.0
     # This take was recorded at a 1.1 m handover height: the hands start 0.25 m
-    # lower, at 0.85 m, 10 cm above the table top (smoothed like tutorial 3).
-    demo = synthetic.handover(height=1.1, seed=0).smoothed(0.1).resample(
-        10.0 if args.quick else 30.0
-    )
+    # lower, at 0.85 m, 10 cm above the table top. Smoothed like tutorial 3,
+    # at 30 Hz (61 frames) also with --quick: that runs the same code path.
+    demo = synthetic.handover(height=1.1, seed=0).smoothed(0.1).resample(30.0)
     cell = the_cell_for_people()
     points = synthetic.workspace_recording(cell, num_points=400 if args.quick else 2000)
     model = HumanWorkspaceModel(random_state=0).fit(points)
 
     result = optimize_placement(
         demo, model, robot, z_offset=z_offset, seed=0, progress=False,
-        restarts=1 if args.quick else 4, max_iterations=15 if args.quick else 100,
+        restarts=1 if args.quick else 8, max_iterations=15 if args.quick else 100,
     )  # fmt: skip
     print(result.summary())
     result.save(out / "result.npz", overwrite=True)
