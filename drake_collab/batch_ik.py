@@ -1118,11 +1118,11 @@ def solve_path_batch(
     flips) with nearly equal soft-IK objectives; frames solved independently
     may settle on different ones, and the joint path jumps. The first frame is
     solved from ``q_start``, then all frames at once from its answer; then,
-    while some frame n jumps by more
-    than ``max_jump`` [rad or m] from frame n − 1, frames n… are solved again,
-    at once, from frame n − 1's answer, and the re-solve is kept if it shrinks
-    that jump (at most ``max_sweeps`` times). Consecutive frames of a recording
-    (≥ 8 Hz) move a joint far less than ``max_jump``.
+    while some frame n jumps by more than ``max_jump`` [rad or m] from frame
+    n − 1, frames n… are solved again, at once, from frame n − 1's answer (or,
+    if that cannot shrink the jump, frames …n − 1 from frame n's), at most
+    ``max_sweeps`` times. Consecutive frames of a recording (≥ 8 Hz) move a
+    joint far less than ``max_jump``.
 
     Args:
         chain: the robot's chain.
@@ -1142,11 +1142,18 @@ def solve_path_batch(
     quats = None if quaternions is None else np.asarray(quaternions, dtype=float)
     seed = chain.rest_posture if q_start is None else np.asarray(q_start, dtype=float)
 
-    def solve(first, q0):
+    def solve(first, q0, last=None):
+        frames = slice(first, last)
         return solve_trajectory_batch(
-            chain, positions[first:], None if quats is None else quats[first:], q0=q0,
+            chain, positions[frames], None if quats is None else quats[frames], q0=q0,
             config=config, neighbour_sweeps=0, sensitivities=sensitivities, tolerance=tolerance,
         )
+
+    def replace(frames: slice, retry: BatchIkResult) -> None:
+        for f in fields(BatchIkResult):
+            value = getattr(result, f.name)
+            if value is not None:
+                value[frames] = getattr(retry, f.name)
 
     # The first frame picks the branch; every frame then starts on it.
     first = solve_batch(chain, positions[:1], None if quats is None else
@@ -1159,11 +1166,16 @@ def solve_path_batch(
         if bad.size == 0:
             break
         n = int(bad[0]) + 1
-        retry = solve(n, result.q[n - 1])
-        if np.abs(retry.q[0] - result.q[n - 1]).max() >= jumps[n - 1]:
-            break  # the branch change is real (or the re-solve cannot avoid it)
-        for f in fields(BatchIkResult):
-            value = getattr(result, f.name)
-            if value is not None:
-                value[n:] = getattr(retry, f.name)
+        # Carry the branch of frame n − 1 forward over frames n…; failing that
+        # (frames n… cannot stay on it), carry frame n's back over frames …n − 1
+        # (the first frame alone can land at a joint limit on an odd branch).
+        tail = solve(n, result.q[n - 1])
+        if np.abs(tail.q[0] - result.q[n - 1]).max() < jumps[n - 1]:
+            replace(slice(n, None), tail)
+            continue
+        head = solve(0, result.q[n], last=n)
+        if np.abs(head.q[-1] - result.q[n]).max() < jumps[n - 1]:
+            replace(slice(0, n), head)
+            continue
+        break  # the branch change is real: neither side can avoid it
     return result

@@ -384,7 +384,7 @@ def optimize_placement(
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
             # optimum of the full-resolution φ, whatever the keyframes said.
-            ranked = np.argsort([run.final.total for run in runs])[:refine]
+            ranked = [int(i) for i in np.argsort([run.final.total for run in runs])[:refine]]
             bar.reset(total=len(ranked) * max_iterations)
             fine = _restarts(
                 _Evaluator(cost, method),

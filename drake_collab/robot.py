@@ -230,6 +230,7 @@ class Robot:
         model_instance: ModelInstanceIndex | None = None,
         rest_posture: Sequence[float] | None = None,
         workspace_center: Sequence[float] | None = None,
+        name: str = "",
     ) -> Robot:
         """A robot inside a user's own finalized plant.
 
@@ -245,7 +246,11 @@ class Robot:
                 this model instance.
             rest_posture: posture [rad] IK is regularised towards.
             workspace_center: p_W [m] of the workspace centre (default: the shoulder).
+            name: a short name for summaries (default: the model instance's name,
+                else the end-effector frame's).
         """
+        if not name and model_instance is not None and plant.is_finalized():
+            name = plant.GetModelInstanceName(model_instance)
         return cls(
             plant,
             end_effector_frame=end_effector_frame,
@@ -253,6 +258,7 @@ class Robot:
             model_instance=model_instance,
             rest_posture=rest_posture,
             workspace_center=workspace_center,
+            name=name,
         )
 
     def _default_rest(self) -> np.ndarray:

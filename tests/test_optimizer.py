@@ -240,3 +240,17 @@ def test_cost_for_result_reproduces_the_reported_cost(recovery, iiwa, tmp_path):
     assert again.total == pytest.approx(result.cost.total, rel=1e-9, abs=1e-9)
     np.testing.assert_allclose(cost.placed(loaded.theta).robot.positions,
                                result.placed_demo.robot.positions, atol=1e-12)
+
+
+def test_keyframe_search_refines_on_all_frames_and_saves(iiwa, tmp_path):
+    demo, model, _ = _recovery_problem(iiwa, num=70)  # ≥ 1.5 × 40 keyframes
+    result = optimize_placement(demo, model, iiwa, restarts=3, seed=0, max_iterations=30,
+                                progress=False)
+    refined = [h for h in result.history if h.coarse_iterates]
+    assert len(refined) == 2  # the two best keyframe restarts
+    assert result.history[result.best_restart].coarse_iterates > 0
+    assert result.reachable.all()
+    loaded = PlacementResult.load(result.save(tmp_path / "r.npz"))
+    assert loaded.best_restart == result.best_restart
+    assert [h.coarse_iterates for h in loaded.history] == [
+        h.coarse_iterates for h in result.history]

@@ -148,6 +148,7 @@ def test_from_plant_moves_only_the_robot_joints():
     )
     assert robot.num_joints == 7
     assert robot.joint_names[0] == "iiwa_joint_1"
+    assert robot.name == plant.GetModelInstanceName(iiwa_instance)
     # Base on the table: the shoulder is 0.36 m above the table top.
     np.testing.assert_allclose(robot.workspace_center, [0, 0, 0.75 + 0.36], atol=1e-12)
     target = robot.end_effector_pose([0.2, 0.6, -0.1, -1.3, 0.3, 0.5, 0.2])

@@ -110,9 +110,9 @@ def main(argv=None) -> None:
     # The robot is the iiwa in *this* plant. Its context is copied: IK never
     # writes into yours, and the box stays where the context has it.
     robot = Robot.from_plant(
-        plant, end_effector_frame="iiwa_link_ee", plant_context=plant_context, model_instance=iiwa
-    )
-    robot.name = "iiwa14 on its table"  # for the summary (from_plant names it after the frame)
+        plant, end_effector_frame="iiwa_link_ee", plant_context=plant_context, model_instance=iiwa,
+        name="iiwa14 on its table",
+    )  # fmt: skip
     print(f"{robot}: shoulder (workspace centre) at {robot.workspace_center} m")
 
     # Heights. The motion-capture room's floor is z = 0, and so is this
