@@ -238,12 +238,15 @@ def _restarts(evaluator, starts, bounds, descent, max_iterations, workers, callb
 def _keyframe_cost(cost: PlacementCost, keyframes: int | None) -> PlacementCost | None:
     """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
 
-    None when there are too few frames for it to pay (N < 1.5 × keyframes).
+    With N ≤ keyframes every frame is kept (the search stage then differs from
+    the refinement only by its warm starts). None: no search stage.
     The human term depends only on the first frame, which is always kept.
     """
     demo = cost.demo
-    if keyframes is None or demo.num_frames < 1.5 * int(keyframes):
+    if keyframes is None:
         return None
+    if demo.num_frames <= int(keyframes):
+        return cost
     index = np.unique(np.round(np.linspace(0, demo.num_frames - 1, int(keyframes))).astype(int))
     scale = demo.num_frames / len(index)
     w = cost.weights
@@ -328,11 +331,11 @@ def optimize_placement(
         workers: processes the restarts are shared among (default: the number
             of cores, at most the number of restarts); 1 runs in this process.
             Needs the ``fork`` start method (Linux); elsewhere runs serially.
-        keyframes: default method only: the restarts descend on φ evaluated on
-            this many evenly spread frames (frame sums scaled to all frames),
-            then the ``refine`` best continue on every frame, so θ* is a local
-            optimum of the full φ. None (or fewer than 1.5 × keyframes frames)
-            searches on every frame throughout.
+        keyframes: default method only: the restarts descend, warm-started, on
+            φ evaluated on this many evenly spread frames (frame sums scaled to
+            all frames; every frame if there are fewer), then the ``refine`` best
+            continue cold on every frame, so θ* is a local optimum of the full
+            φ. None: every restart descends cold on every frame.
         refine: how many keyframe restarts are finished on every frame.
         callback: ``callback(restart, iteration, theta: Placement, cost: float)``;
             returning False stops the whole run (the best so far is returned).
