@@ -50,7 +50,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
 from drake_collab.exceptions import InvalidInputError, RobotModelError
-from drake_collab.ik import IkConfig
+from drake_collab.ik import IkConfig, check_path
 from drake_collab.robot import Robot
 
 __all__ = [
@@ -901,24 +901,9 @@ def solve_trajectory_batch(
             :func:`ik_sensitivities`.
         **kwargs: passed to :func:`solve_batch` (``max_iterations``, ``restarts``, ...).
     """
-    positions = np.asarray(positions, dtype=float)
-    if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
-        raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
+    positions, quaternions = check_path(positions, quaternions)
     num = positions.shape[0]
-    R_targets = None
-    if quaternions is not None:
-        quaternions = np.asarray(quaternions, dtype=float)
-        if quaternions.shape != (num, 4):
-            raise InvalidInputError(
-                f"quaternions must have shape ({num}, 4) (w, x, y, z), got {quaternions.shape}"
-            )
-        norms = np.linalg.norm(quaternions, axis=1)
-        bad = np.flatnonzero(~np.isfinite(norms) | (norms < 1e-9))
-        if len(bad):
-            raise InvalidInputError(
-                f"quaternions: frame {bad[0]} is not a valid rotation: {quaternions[bad[0]]}"
-            )
-        R_targets = _quaternions_to_rotations(quaternions / norms[:, None])
+    R_targets = None if quaternions is None else _quaternions_to_rotations(quaternions)
     config = config or IkConfig(mode="soft")
     n = chain.num_joints
     q_rest = _as_batch(chain.rest_posture if q_rest is None else q_rest, num, n, "q_rest")
@@ -1134,12 +1119,9 @@ def solve_path_batch(
         sensitivities: also compute dq/d(target) (see :func:`ik_sensitivities`).
         tolerance: the solver's step tolerance [rad or m] (see :func:`solve_batch`).
     """
-    positions = np.asarray(positions, dtype=float)
-    if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
-        raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
+    positions, quats = check_path(positions, quaternions)
     if not max_jump > 0 or int(max_sweeps) < 0:
         raise InvalidInputError("max_jump must be > 0 and max_sweeps >= 0")
-    quats = None if quaternions is None else np.asarray(quaternions, dtype=float)
     seed = chain.rest_posture if q_start is None else np.asarray(q_start, dtype=float)
 
     def solve(first, q0, last=None):

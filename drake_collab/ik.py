@@ -338,7 +338,11 @@ def solve_ik(
     )
 
 
-def _check_path(positions, quaternions) -> tuple[np.ndarray, np.ndarray | None]:
+def check_path(positions, quaternions) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validated (N, 3) positions [m] and unit (N, 4) quaternions (w, x, y, z) or None.
+
+    Errors name the first offending frame.
+    """
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
         raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
@@ -386,7 +390,7 @@ def solve_trajectory_ik(
             starts every frame from ``q_start`` (or the rest posture).
     """
     config = (config or IkConfig()).validate()
-    positions, quaternions = _check_path(positions, quaternions)
+    positions, quaternions = check_path(positions, quaternions)
     num = positions.shape[0]
     frame_solver = _FrameSolver(robot, config, tool_offset)
     q_all = np.zeros((num, robot.num_joints))
