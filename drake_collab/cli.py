@@ -32,6 +32,8 @@ def _cmd_ik(args) -> int:
 
     out = Path(args.out)
     _refuse_input_overwrite(out, args.poses)
+    if out.exists() and not args.overwrite:
+        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
     trajectory = load_trajectory_csv(args.poses)
     robot = load_robot(args.robot, end_effector=args.end_effector)
     config = IkConfig(mode=args.mode, position_only=args.position_only)
@@ -71,6 +73,8 @@ def _cmd_optimize(args) -> int:
 
     out = Path(args.out)
     _refuse_input_overwrite(out, args.demo, args.workspace, args.config)
+    if out.suffix != ".npz":
+        raise DrakeCollabError(f"--out {out}: a result is written as .npz")
     if out.exists() and not args.overwrite:
         raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
     scenario = load_scenario(args.config) if args.config else Scenario()
@@ -96,7 +100,7 @@ def _cmd_optimize(args) -> int:
 def _cmd_demo(args) -> int:
     from drake_collab.quickstart import run_handover_demo
 
-    result = run_handover_demo(args.out, quick=args.quick)
+    result = run_handover_demo(args.out, quick=args.quick, overwrite=args.overwrite)
     print(result.summary())
     print(f"-> {args.out}")
     return 0
@@ -129,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--mode", choices=("soft", "constrained"), default="soft")
     ik.add_argument("--position-only", action="store_true")
     ik.add_argument("--out", required=True, help="joint trajectory CSV to write")
+    ik.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     ik.set_defaults(func=_cmd_ik)
 
     opt = sub.add_parser("optimize", help="optimise the placement of a demonstration")
@@ -158,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the handover demo `make demo` runs")
     demo.add_argument("--out", default="out/handover", help="output folder")
     demo.add_argument("--quick", action="store_true", help="small sizes (for tests)")
+    demo.add_argument("--overwrite", action="store_true",
+                      help="write into a non-empty folder the demo did not make")
     demo.set_defaults(func=_cmd_demo)
 
     rep = sub.add_parser("report", help="figures, 3-D scene and index.html of a result")

@@ -14,6 +14,7 @@ floor plane; the robot's part is solved by soft IK frame by frame and
 """
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -81,7 +82,7 @@ class CostWeights:
             if f.name == "human_term":
                 continue
             value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0):
                 raise ConfigError(
                     f"CostWeights.{f.name} must be a finite number >= 0, got {value!r}"
                 )
@@ -204,7 +205,7 @@ class PlacementCost:
         self.ik_config = (ik_config or placement_ik_config()).validate()
         if self.ik_config.mode != "soft":
             raise ConfigError("the placement cost needs soft IK: ik_config.mode must be 'soft'")
-        self.tool_offset = tool_offset
+        self.tool_offset = None if tool_offset is None else RigidTransform(tool_offset)
         center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {x_center!r}")

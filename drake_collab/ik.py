@@ -194,7 +194,7 @@ class _FrameSolver:
         self.robot = robot
         self.config = config
         # X_EH: the controlled frame H, fixed in the end-effector frame E.
-        self.X_EH = RigidTransform() if tool_offset is None else tool_offset
+        self.X_EH = RigidTransform() if tool_offset is None else RigidTransform(tool_offset)
         self.p_EH = self.X_EH.translation().copy()
         self.R_EH = self.X_EH.rotation()
         self.solver = _Solver(config)

@@ -39,12 +39,17 @@ METHODS = ("default", "paper")
 
 
 def default_bounds(
-    robot: Robot, demo: CollaborativeDemo, *, z_offset: float = 0.0
+    robot: Robot, demo: CollaborativeDemo, *, tool_offset=None
 ) -> PlacementBounds:
-    """A square around the robot's base sized from its reach and the demo's extent."""
+    """A square around the robot's base sized from its reach and the demo's extent.
+
+    The reach is the shoulder-to-flange length plus the tool offset's ‖p_EH‖
+    [m] (the targets are the tool frame H).
+    """
     extent = float(np.max(np.linalg.norm(demo.robot.positions[:, :2], axis=1)))
     base = robot.workspace_center[:2]
-    return PlacementBounds.around(reach=robot.reach(), extent=extent, center=base)
+    tool = 0.0 if tool_offset is None else float(np.linalg.norm(tool_offset.translation()))
+    return PlacementBounds.around(reach=robot.reach() + tool, extent=extent, center=base)
 
 
 class _Evaluator:
@@ -364,7 +369,7 @@ def optimize_placement(
         x_center=x_center,
         z_offset=z_offset,
     )
-    bounds = bounds or default_bounds(robot, demo, z_offset=z_offset)
+    bounds = bounds or default_bounds(robot, demo, tool_offset=cost.tool_offset)
     rng = np.random.default_rng(seed)
     starts = [bounds.sample(rng) for _ in range(int(restarts))]
     workers = _worker_count(workers, len(starts), callback)
@@ -411,7 +416,9 @@ def optimize_placement(
     best = min(candidates, key=lambda i: runs[i].final.total)
     theta = Placement.from_array(history[best].thetas[-1])
     best_cost = final_evaluation(cost, theta)
-    coarse_work = (coarse.evaluations, coarse.frame_solves) if coarse is not None else (0, 0)
+    # (With few frames the search stage runs on `cost` itself: count it once.)
+    separate = coarse is not None and coarse is not cost
+    coarse_work = (coarse.evaluations, coarse.frame_solves) if separate else (0, 0)
     evaluations = cost.evaluations + coarse_work[0] + sum(run.evaluations for run in runs)
     frame_solves = cost.frame_solves + coarse_work[1] + sum(run.frame_solves for run in runs)
     wall_time = time.perf_counter() - started
@@ -445,7 +452,9 @@ def optimize_placement(
             "ik_config": asdict(cost.ik_config),
             "z_offset": cost.z_offset,
             "x_center": cost.x_center.tolist(),
-            "tool_offset": None if tool_offset is None else tool_offset.GetAsMatrix4().tolist(),
+            "tool_offset": None
+            if cost.tool_offset is None
+            else cost.tool_offset.GetAsMatrix4().tolist(),
         },
     )
     warn_unreachable(result)

@@ -108,7 +108,8 @@ class PlacementBounds:
 
     @property
     def yaw_is_free(self) -> bool:
-        return self.yaw[1] - self.yaw[0] >= 2 * math.pi - 1e-9
+        # 1e-4 rad of slack: a YAML file's "3.14159" still means the whole circle.
+        return self.yaw[1] - self.yaw[0] >= 2 * math.pi - 1e-4
 
     @property
     def lower(self) -> np.ndarray:

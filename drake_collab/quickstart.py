@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_collab import synthetic
+from drake_collab.exceptions import InvalidInputError
 from drake_collab.io.tabular import save_demo_npz, save_points
 from drake_collab.optimizer import optimize_placement
 from drake_collab.result import PlacementResult
@@ -36,8 +37,16 @@ def write_joint_csv(
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
 
 
+_MARKER = ".drake_collab_demo"
+
+
 def run_handover_demo(
-    out_dir, *, quick: bool = False, progress: bool = True, report: bool = True
+    out_dir,
+    *,
+    quick: bool = False,
+    progress: bool = True,
+    report: bool = True,
+    overwrite: bool = False,
 ) -> PlacementResult:
     """Place the synthetic handover in the table-left cell; write everything to ``out_dir``.
 
@@ -46,9 +55,17 @@ def run_handover_demo(
         quick: 15 Hz and 2 restarts instead of 60 Hz and 8 (for tests).
         progress: show the progress bar.
         report: also write the report (figures, 3-D scene, index.html) to ``out_dir/report``.
+        overwrite: write into a non-empty folder that an earlier demo did not make.
     """
     out_dir = Path(out_dir)
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / _MARKER).exists():
+        if not overwrite:
+            raise InvalidInputError(
+                f"{out_dir} is not empty and was not written by the demo; choose another "
+                "folder or pass overwrite=True (--overwrite) to write into it"
+            )
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / _MARKER).write_text("written by drake_collab.quickstart.run_handover_demo\n")
     # Mocap noise (1 mm, about 1° on the wrist) would make the arm jitter: smooth first.
     demo = synthetic.handover(seed=0).smoothed(0.1).resample(15.0 if quick else 60.0)
     cell = synthetic.Cell.table_left()

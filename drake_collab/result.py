@@ -194,7 +194,7 @@ class PlacementResult:
             "metadata": self.metadata,
         }
         arrays = {
-            "meta": np.array(json.dumps(meta)),
+            "meta": np.array(json.dumps(meta, default=_json_scalar)),
             "times": self.times,
             "q": self.q,
             "position_error": self.position_error,
@@ -277,6 +277,13 @@ class PlacementResult:
             method=meta["method"],
             metadata=meta.get("metadata", {}),
         )
+
+
+def _json_scalar(value):
+    """numpy scalars (a user's np.float32 weight, say) as plain JSON numbers."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
 def warn_unreachable(result: PlacementResult) -> None:

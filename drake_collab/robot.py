@@ -63,7 +63,7 @@ def register_package(package_map: PackageMap, name: str, path: str | Path) -> No
     here replaces such an entry instead of failing.
     """
     path = Path(path)
-    if not (path / "package.xml").is_file() and not path.is_dir():
+    if not path.is_dir():
         raise RobotModelError(f"package '{name}': {path} is not a folder")
     if package_map.Contains(name):
         # Never GetPath() here: for a remote entry it would start a download.

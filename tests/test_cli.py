@@ -115,3 +115,32 @@ def test_bad_scenario_names_the_file_and_the_key(optimize_inputs, tmp_path, caps
                  "--config", str(bad), "--out", str(tmp_path / "r.npz")]) == 2
     err = capsys.readouterr().err
     assert "bad.yaml" in err and "acuracy" in err
+
+
+def test_ik_refuses_to_replace_an_existing_output_without_overwrite(tmp_path, capsys):
+    _poses_csv(tmp_path / "poses.csv")
+    out = tmp_path / "mine.csv"
+    out.write_text("a user's file\n")
+    args = ["ik", "--poses", str(tmp_path / "poses.csv"), "--out", str(out)]
+    assert main(args) == 2
+    assert "exists" in capsys.readouterr().err
+    assert out.read_text() == "a user's file\n"
+    assert main([*args, "--overwrite"]) == 0
+
+
+def test_optimize_checks_the_output_suffix_before_running(optimize_inputs, tmp_path, capsys):
+    f = optimize_inputs
+    code = main(["optimize", "--demo", str(f / "demo.npz"), "--workspace", str(f / "model.json"),
+                 "--out", str(tmp_path / "result.csv"), "--quiet"])
+    assert code == 2
+    assert ".npz" in capsys.readouterr().err
+    assert not (tmp_path / "result.csv").exists()
+
+
+def test_demo_will_not_write_into_a_users_folder(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "result.npz").write_bytes(b"precious")
+    assert main(["demo", "--out", str(mine), "--quick"]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert (mine / "result.npz").read_bytes() == b"precious"

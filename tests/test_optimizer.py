@@ -254,3 +254,45 @@ def test_keyframe_search_refines_on_all_frames_and_saves(iiwa, tmp_path):
     assert loaded.best_restart == result.best_restart
     assert [h.coarse_iterates for h in loaded.history] == [
         h.coarse_iterates for h in result.history]
+
+
+def test_work_is_counted_once_and_numpy_settings_save(iiwa, tmp_path):
+    from drake_collab import IkConfig, placement_ik_config
+
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    calls = []
+    weights = CostWeights(accuracy=np.float32(1e6), human=np.int64(2), human_term="log_density")
+    ik = placement_ik_config()
+    ik.position_weight = np.float32(1e4)
+    original = PlacementCost.evaluate_with_gradient
+
+    def counted(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    PlacementCost.evaluate_with_gradient = counted
+    try:
+        result = optimize_placement(demo, model, iiwa, weights=weights, ik_config=ik, restarts=1,
+                                    max_iterations=4, workers=1, progress=False)
+    finally:
+        PlacementCost.evaluate_with_gradient = original
+    # The searches' evaluations plus the final evaluation's two (batched path + Drake).
+    assert result.evaluations == len(calls) + 2
+    assert isinstance(ik, IkConfig)
+    loaded = PlacementResult.load(result.save(tmp_path / "r.npz"))
+    assert loaded.metadata["ik_config"]["position_weight"] == pytest.approx(1e4)
+
+
+def test_tool_offset_may_be_a_4x4_array(iiwa):
+    from pydrake.math import RigidTransform
+
+    demo, model, _ = _recovery_problem(iiwa, num=6)
+    X = RigidTransform([0.0, 0.0, 0.05])
+    result = optimize_placement(demo, model, iiwa, tool_offset=X.GetAsMatrix4(), restarts=1,
+                                max_iterations=3, progress=False)
+    np.testing.assert_allclose(np.array(result.metadata["tool_offset"]), X.GetAsMatrix4())
+
+
+def test_a_yaml_pi_still_means_free_yaw():
+    assert PlacementBounds(yaw=(-3.14159, 3.14159)).yaw_is_free
+    assert not PlacementBounds(yaw=(-3.0, 3.0)).yaw_is_free
