@@ -145,13 +145,22 @@ def joint_limit_term(robot: Robot, q: np.ndarray) -> np.ndarray:
     Ω_max − Δ_Ω = |q − mid| for q inside the limits, so the term is
     Σ_j ((q_j − mid_j) / half_range_j)². Joints without finite limits add 0.
     """
+    ratio, _ = _joint_limit_ratio(robot, q)
+    return np.sum(ratio**2, axis=1)
+
+
+def _joint_limit_ratio(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Ω_max − Δ_Ω)/Ω_max per frame and joint (0 for unlimited joints), and its
+    derivative with respect to q: sign(q − mid)/Ω_max inside the limits."""
     q = np.atleast_2d(q)
     lo, hi = robot.lower_limits, robot.upper_limits
     finite = np.isfinite(lo) & np.isfinite(hi)
     omega_max = np.where(finite, 0.5 * (hi - lo), 1.0)
     delta = np.where(finite, np.minimum(q - lo, hi - q), omega_max)
     ratio = (omega_max - delta) / omega_max
-    return np.sum(ratio**2, axis=1)
+    mid = np.where(finite, 0.5 * (hi + lo), 0.0)
+    slope = np.where(finite, np.sign(q - mid) / omega_max, 0.0)
+    return ratio, slope
 
 
 def _check_model_fitted(workspace_model) -> None:
@@ -408,12 +417,8 @@ class PlacementCost:
             d_omega = np.einsum("nik,nkj->nij", J_w, dq)
             d_omega[:, 2, 2] -= 1.0
             grad += 2.0 * w.orientation * np.einsum("ni,nij->j", r, d_omega)
-        lo, hi = self.robot.lower_limits, self.robot.upper_limits
-        finite = np.isfinite(lo) & np.isfinite(hi)
-        half = np.where(finite, 0.5 * (hi - lo), 1.0)
-        mid = np.where(finite, 0.5 * (hi + lo), 0.0)
-        slope = np.where(finite, 2.0 * (ik.q - mid) / half**2, 0.0)
-        grad += w.joints * np.einsum("ni,nij->j", slope, dq)
+        ratio, d_ratio = _joint_limit_ratio(self.robot, ik.q)
+        grad += w.joints * np.einsum("ni,nij->j", 2.0 * ratio * d_ratio, dq)
         grad += 2.0 * w.workspace * np.einsum("ni,nij->j", targets - self.x_center, dp)
         x_star = placed.human.positions[0]
         dx_star = np.array(
