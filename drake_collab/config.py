@@ -4,7 +4,7 @@ A scenario loads through ``pydrake.common.yaml.yaml_load_typed`` into
 dataclasses; every field is optional and defaults to the library's default::
 
     weights: {accuracy: 1.0e4, human: 5.0, human_term: log_density}
-    bounds: {x: [-1.5, 1.5], y: [-1.5, 1.5], yaw: [-3.14159, 3.14159]}
+    bounds: {x: [-1.5, 1.5], y: [-1.5, 1.5], yaw: [-3.14159, 3.14159]}  # yaw free
     ik: {position_weight: 1000.0, rest_posture_weight: 0.01}
     descent: {initial_step: 0.1}
     tool_offset: {xyz: [0.0, 0.0, 0.05], rpy: [0.0, 0.0, 0.0]}
@@ -12,6 +12,8 @@ dataclasses; every field is optional and defaults to the library's default::
     seed: 0
     max_iterations: 100
     z_offset: 0.0
+    keyframes: 40        # null: search on every frame, cold
+    workers: null        # null: one process per core
 """
 
 from dataclasses import dataclass, field
@@ -78,7 +80,11 @@ class Scenario:
     seed: int = 0
     max_iterations: int = 100
     z_offset: float = 0.0
+    x_center: list[float] | None = None
     method: str = "default"
+    keyframes: int | None = 40
+    refine: int = 2
+    workers: int | None = None
 
     def validate(self) -> "Scenario":
         self.weights.validate()
@@ -88,6 +94,14 @@ class Scenario:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.restarts < 1 or self.max_iterations < 0:
             raise ConfigError("restarts must be >= 1 and max_iterations >= 0")
+        if (self.keyframes is not None and self.keyframes < 2) or self.refine < 1:
+            raise ConfigError("keyframes must be >= 2 (or null) and refine >= 1")
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError("workers must be >= 1 (or null: one per core)")
+        if self.x_center is not None and (
+            len(self.x_center) != 3 or not np.all(np.isfinite(self.x_center))
+        ):
+            raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center}")
         if self.bounds is not None:
             self.bounds.to_bounds()
         if self.tool_offset is not None:
@@ -106,7 +120,11 @@ class Scenario:
             seed=self.seed,
             max_iterations=self.max_iterations,
             z_offset=self.z_offset,
+            x_center=None if self.x_center is None else list(self.x_center),
             method=self.method,
+            keyframes=self.keyframes,
+            refine=self.refine,
+            workers=self.workers,
         )
 
 

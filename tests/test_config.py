@@ -63,3 +63,15 @@ def test_bad_values_name_the_file(tmp_path, text, message):
 def test_missing_file():
     with pytest.raises(ConfigError, match="no such scenario file"):
         load_scenario("/nonexistent/scenario.yaml")
+
+
+def test_search_settings_reach_optimize_placement(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("keyframes: null\nrefine: 1\nworkers: 1\nx_center: [0.1, 0.0, 0.4]\n")
+    kwargs = load_scenario(path).optimize_kwargs()
+    assert kwargs["keyframes"] is None and kwargs["refine"] == 1 and kwargs["workers"] == 1
+    assert kwargs["x_center"] == [0.1, 0.0, 0.4]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("workers: 0\n")
+    with pytest.raises(ConfigError, match="workers"):
+        load_scenario(bad)
