@@ -75,3 +75,15 @@ def test_search_settings_reach_optimize_placement(tmp_path):
     bad.write_text("workers: 0\n")
     with pytest.raises(ConfigError, match="workers"):
         load_scenario(bad)
+
+
+def test_the_documented_example_loads(tmp_path):
+    import textwrap
+
+    import drake_collab.config as config
+
+    path = tmp_path / "example.yaml"
+    path.write_text(textwrap.dedent(config.__doc__.split("::")[1]))
+    scenario = load_scenario(path)
+    assert scenario.bounds.to_bounds().yaw_is_free
+    assert scenario.tool_offset.xyz == [0.0, 0.0, 0.05]
