@@ -94,6 +94,11 @@ class _Evaluator:
         """Whether the descent uses BFGS directions ("auto": all but the paper's method)."""
         return config.direction == "bfgs" or (config.direction == "auto" and self.method != "paper")
 
+    def descend(self, theta0, bounds, config, max_iterations, on_iteration):
+        """One restart from θ0 (see :func:`drake_collab.descent.descend`)."""
+        return descend(self, theta0, bounds, config, max_iterations, on_iteration,
+                       bfgs=self.bfgs(config))
+
     def value(self, theta) -> float:
         return self.breakdown(theta)[0].total
 
@@ -161,15 +166,7 @@ def _restarts_in_series(evaluator, starts, bounds, descent, max_iterations, call
             return True
 
         try:
-            path, final = descend(
-                evaluator,
-                theta0,
-                bounds,
-                descent,
-                max_iterations,
-                on_iteration,
-                bfgs=evaluator.bfgs(descent),
-            )
+            path, final = evaluator.descend(theta0, bounds, descent, max_iterations, on_iteration)
         except Stopped as stop:
             runs.append(_Run(*stop.args))
             break
@@ -184,14 +181,8 @@ def _worker(evaluator, jobs, bounds, descent, max_iterations, queue) -> None:
         for index, theta0 in jobs:
             cost = evaluator.cost
             evaluations, solves = cost.evaluations, cost.frame_solves
-            path, final = descend(
-                evaluator,
-                theta0,
-                bounds,
-                descent,
-                max_iterations,
-                lambda *args: True,
-                bfgs=evaluator.bfgs(descent),
+            path, final = evaluator.descend(
+                theta0, bounds, descent, max_iterations, lambda *args: True
             )
             run = _Run(path, final, cost.evaluations - evaluations, cost.frame_solves - solves)
             queue.put((index, run, None))

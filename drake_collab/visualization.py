@@ -39,6 +39,7 @@ are documented in millimetres where that reads better).
 from __future__ import annotations
 
 import colorsys
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +65,7 @@ from drake_collab.placement import Placement
 from drake_collab.robot import SHIPPED_MODELS, Robot, add_robot_model
 
 __all__ = [
+    "keep_open",
     "OptimizationAnimation",
     "ResultScene",
     "animate_optimization",
@@ -713,3 +715,14 @@ def export_html(meshcat: Meshcat, path, *, overwrite: bool = False) -> Path:
     tmp.write_text(html, encoding="utf-8")
     tmp.replace(path)
     return path
+
+
+def keep_open() -> None:
+    """Block until Ctrl-C, so that live Meshcat viewers stay up (scripts' ``--meshcat``)."""
+    print("Press Ctrl-C to quit.")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+

@@ -62,7 +62,7 @@ def show_in_meshcat(runs: dict, paths: dict) -> None:
 
     from drake_collab import models_path, register_package
     from drake_collab.robot import SHIPPED_MODELS
-    from drake_collab.visualization import start_meshcat
+    from drake_collab.visualization import keep_open, start_meshcat
 
     meshcat = start_meshcat()
     builder = DiagramBuilder()
@@ -99,12 +99,7 @@ def show_in_meshcat(runs: dict, paths: dict) -> None:
     visualizer.StopRecording()
     visualizer.PublishRecording()
     print(f"Meshcat: iiwa14 on the right (y < 0), LWR 4+ on the left; open {meshcat.web_url()}")
-    print("Press Ctrl-C to quit.")
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
+    keep_open()
 
 
 def main(argv=None) -> None:

@@ -127,16 +127,12 @@ def main(argv=None) -> None:
     print(f"wrote {out / 'demonstrations.png'}, {out / 'placements.png'}")
 
     if args.meshcat:
-        from drake_collab.visualization import show_result, start_meshcat
+        from drake_collab.visualization import keep_open, show_result, start_meshcat
 
         meshcat = start_meshcat()
         show_result(meshcat, results["A"], robot=robot, workspace_model=model)
-        print(f"take A placed, playing at {meshcat.web_url()}; press Ctrl-C to quit.")
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        print(f"take A placed, playing at {meshcat.web_url()}")
+        keep_open()
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from drake_collab import HumanWorkspaceModel, load_robot, optimize_placement, synthetic
 from drake_collab.plots import plot_placements, plot_workspace_model
-from drake_collab.visualization import export_html, show_result, start_meshcat
+from drake_collab.visualization import export_html, keep_open, show_result, start_meshcat
 
 NAME = "03_handover"
 
@@ -91,12 +91,7 @@ def main(argv=None) -> None:
     if args.meshcat:
         for name, meshcat in viewers:
             print(f"{name}: {meshcat.web_url()}")
-        print("Press Ctrl-C to quit.")
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        keep_open()
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ scene.html (your diagram replaying the handover; open it in a browser).
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +39,7 @@ from drake_collab import (
     synthetic,
 )
 from drake_collab.quickstart import write_joint_csv
-from drake_collab.visualization import export_html, start_meshcat
+from drake_collab.visualization import export_html, keep_open, start_meshcat
 
 NAME = "04_drake_workflow"
 MODELS = "package://drake_collab_models"
@@ -171,12 +170,8 @@ def main(argv=None) -> None:
           f"{out / 'joint_trajectory.csv'}, {html}")  # fmt: skip
 
     if args.meshcat:
-        print(f"your diagram, replaying the handover: {meshcat.web_url()}; press Ctrl-C to quit.")
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        print(f"your diagram, replaying the handover: {meshcat.web_url()}")
+        keep_open()
 
 
 if __name__ == "__main__":
