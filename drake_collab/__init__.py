@@ -3,10 +3,14 @@
 from drake_collab._version import __version__
 from drake_collab.batch_ik import (
     BatchIkResult,
+    IkSensitivities,
     KinematicChain,
+    ik_sensitivities,
     solve_batch,
+    solve_path_batch,
     solve_trajectory_batch,
 )
+from drake_collab.config import Scenario, load_scenario, save_scenario
 from drake_collab.cost import (
     CostBreakdown,
     CostWeights,
@@ -39,7 +43,7 @@ from drake_collab.ik import (
 from drake_collab.optimizer import default_bounds, final_evaluation, optimize_placement
 from drake_collab.placement import Placement, PlacementBounds, wrap_angle
 from drake_collab.result import PlacementResult, RestartHistory, VelocityCheck
-from drake_collab.robot import Robot, load_robot, models_path, register_package
+from drake_collab.robot import Robot, add_robot_model, load_robot, models_path, register_package
 from drake_collab.trajectory import Trajectory
 from drake_collab.workspace_model import HumanWorkspaceModel
 
@@ -58,6 +62,7 @@ __all__ = [
     "IkConfig",
     "IkResult",
     "Robot",
+    "add_robot_model",
     "TrajectoryIkResult",
     "load_robot",
     "models_path",
@@ -90,6 +95,13 @@ __all__ = [
     # batched IK
     "BatchIkResult",
     "KinematicChain",
+    "IkSensitivities",
+    "ik_sensitivities",
     "solve_batch",
+    "solve_path_batch",
     "solve_trajectory_batch",
+    # scenario files
+    "Scenario",
+    "load_scenario",
+    "save_scenario",
 ]
