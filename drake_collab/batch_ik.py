@@ -50,7 +50,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
 from drake_collab.exceptions import InvalidInputError, RobotModelError
-from drake_collab.ik import IkConfig, check_path
+from drake_collab.ik import IkConfig, check_path, check_positions
 from drake_collab.robot import Robot
 
 __all__ = [
@@ -660,12 +660,7 @@ def _levenberg_marquardt(chain, p_t, R_t, q, q_rest, w, max_iterations, toleranc
 
 
 def _check_targets(p_targets, R_targets):
-    p = np.asarray(p_targets, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
-        raise InvalidInputError(f"p_targets must have shape (B, 3) [m], got {p.shape}")
-    bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
-    if len(bad):
-        raise InvalidInputError(f"p_targets: frame {bad[0]} is not finite: {p[bad[0]]}")
+    p = check_positions(p_targets, name="p_targets", rows="B")
     if R_targets is None:
         return p, None
     R = np.asarray(R_targets, dtype=float)

@@ -338,17 +338,23 @@ def solve_ik(
     )
 
 
+def check_positions(positions, *, name: str = "positions", rows: str = "N") -> np.ndarray:
+    """Validated (rows, 3) finite positions [m]; errors name the first bad frame."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
+        raise InvalidInputError(f"{name} must have shape ({rows}, 3) [m], got {positions.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(positions), axis=1))
+    if len(bad):
+        raise InvalidInputError(f"{name}: frame {bad[0]} is not finite: {positions[bad[0]]}")
+    return positions
+
+
 def check_path(positions, quaternions) -> tuple[np.ndarray, np.ndarray | None]:
     """Validated (N, 3) positions [m] and unit (N, 4) quaternions (w, x, y, z) or None.
 
     Errors name the first offending frame.
     """
-    positions = np.asarray(positions, dtype=float)
-    if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
-        raise InvalidInputError(f"positions must have shape (N, 3) [m], got {positions.shape}")
-    bad = np.flatnonzero(~np.all(np.isfinite(positions), axis=1))
-    if len(bad):
-        raise InvalidInputError(f"positions: frame {bad[0]} is not finite: {positions[bad[0]]}")
+    positions = check_positions(positions)
     if quaternions is None:
         return positions, None
     quaternions = np.asarray(quaternions, dtype=float)
