@@ -45,6 +45,7 @@ from drake_collab.ik import (
     solve_ik,
     solve_trajectory_ik,
 )
+from drake_collab.multi_take_result import MultiTakeResult
 from drake_collab.optimizer import (
     default_bounds,
     final_evaluation,
@@ -65,6 +66,7 @@ from drake_collab.robot import (
 )
 from drake_collab.roles import RoleResult, optimize_roles
 from drake_collab.rotations import quaternion_angle, rotation_angle, wrap_angle
+from drake_collab.summed_cost import SummedCost
 from drake_collab.trajectory import Trajectory
 from drake_collab.workspace_model import HumanWorkspaceModel
 
@@ -109,6 +111,8 @@ __all__ = [
     "PlacementBounds",
     "PlacementCost",
     "PlacementResult",
+    "MultiTakeResult",
+    "SummedCost",
     "RestartHistory",
     "VelocityCheck",
     "default_bounds",

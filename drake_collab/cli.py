@@ -159,7 +159,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
             f"(difference {other.result.cost.total - best.result.cost.total:+.4g})"
         )
     else:
-        result = optimize_placement(demo, model, **options)  # type: ignore[arg-type]
+        result = optimize_placement(demo, model, **options)  # type: ignore[call-overload]
     result.save(out, overwrite=True)
     written, timing = write_joint_outputs(result, out.with_name(out.stem + "_joints"),
                                           overwrite=args.overwrite)  # fmt: skip

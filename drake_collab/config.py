@@ -224,7 +224,14 @@ class Scenario:
 
     def to_yaml(self) -> str:
         """The scenario as YAML text (what :func:`save_scenario` writes)."""
-        return yaml_dump_typed(self)
+        text = yaml_dump_typed(self)
+        # Drake's writer leaves out a None; where the default is not None
+        # (keyframes), leaving it out would read back as the default.
+        defaults = Scenario()
+        for f in fields(self):
+            if getattr(self, f.name) is None and getattr(defaults, f.name) is not None:
+                text += f"{f.name}: null\n"
+        return text
 
     @classmethod
     def from_yaml(cls, text: str, *, source: str = "scenario") -> "Scenario":

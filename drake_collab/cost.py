@@ -40,7 +40,12 @@ from drake_collab.clearance import (
 )
 from drake_collab.clearance_batch import ClearanceApproximation, Obstacles, Penalty
 from drake_collab.demo import CollaborativeDemo
-from drake_collab.exceptions import ConfigError, InvalidInputError, NotFittedError
+from drake_collab.exceptions import (
+    ConfigError,
+    InvalidInputError,
+    NonFiniteCostError,
+    NotFittedError,
+)
 from drake_collab.ik import IkConfig, TrajectoryIkResult, margin_limits, solve_trajectory_ik
 from drake_collab.placement import Placement
 from drake_collab.protocols import WorkspaceDensity
@@ -56,6 +61,7 @@ __all__ = [
     "CostBreakdown",
     "COST_TERMS",
     "PlacementCost",
+    "check_finite",
     "check_workspace_model",
     "placement_ik_config",
     "joint_limit_term",
@@ -183,6 +189,24 @@ COST_TERMS = (
     "total", "accuracy", "orientation", "human", "joints", "workspace", "comfort", "tempo",
     "clearance",
 )  # fmt: skip
+
+
+def check_finite(breakdown: CostBreakdown, theta: np.ndarray, *, take: str | None = None) -> None:
+    """A non-finite φ is an error naming the term (and the take), never a result."""
+    if np.isfinite(breakdown.total):
+        return
+    bad = [name for name in COST_TERMS[1:] if not np.isfinite(getattr(breakdown, name))]
+    where = (
+        f"θ = ({theta[0]:.4g} m, {theta[1]:.4g} m, {theta[2]:.4g} rad)"
+        if np.all(np.isfinite(theta))
+        else f"θ = {theta.tolist()}"
+    )
+    raise NonFiniteCostError(
+        ("" if take is None else f"take {take!r}: ")
+        + f"the placement cost is not finite at {where}: term(s) {', '.join(bad) or 'total'} "
+        f"= {[getattr(breakdown, name) for name in bad]}"
+        + (" (the workspace model's log density is not finite there)" if "human" in bad else "")
+    )
 
 
 def _path_velocity(q: np.ndarray, times: np.ndarray) -> np.ndarray:

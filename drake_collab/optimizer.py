@@ -16,10 +16,11 @@ import numbers
 import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
+from typing import overload
 
 import numpy as np
 import numpy.typing as npt
@@ -33,7 +34,13 @@ from drake_collab.batch import BatchIkConfig
 from drake_collab.cell import Cell
 from drake_collab.clearance import cell_clearance, human_clearance
 from drake_collab.config import BoundsConfig, Scenario
-from drake_collab.cost import CostBreakdown, CostWeights, PlacementCost, check_workspace_model
+from drake_collab.cost import (
+    CostBreakdown,
+    CostWeights,
+    PlacementCost,
+    check_finite,
+    check_workspace_model,
+)
 from drake_collab.demo import CollaborativeDemo
 from drake_collab.descent import (
     DescentConfig,
@@ -45,17 +52,18 @@ from drake_collab.exceptions import (
     ConfigError,
     DrakeCollabError,
     InvalidInputError,
-    NonFiniteCostError,
     PlacementWarning,
     WorkerError,
 )
 from drake_collab.history import RestartHistory
 from drake_collab.ik import IkConfig
 from drake_collab.lbfgs import descend_lbfgsb
+from drake_collab.multi_take_result import MultiTakeResult, sum_breakdowns
 from drake_collab.placement import Placement, PlacementBounds
 from drake_collab.protocols import PlacementCallback, WorkspaceDensity
 from drake_collab.result import PlacementResult, warn_unreachable
 from drake_collab.robot import Robot
+from drake_collab.summed_cost import SummedCost
 
 __all__ = [
     "FROM_SCENARIO",
@@ -67,37 +75,37 @@ __all__ = [
 
 
 def default_bounds(
-    robot: Robot, demo: CollaborativeDemo, *, tool_offset: RigidTransform | None = None
+    robot: Robot,
+    demo: CollaborativeDemo | Sequence[CollaborativeDemo],
+    *,
+    tool_offset: RigidTransform | None = None,
 ) -> PlacementBounds:
     """A square around the robot's base sized from its reach and the demo's extent.
 
     The reach is the shoulder-to-flange length plus the tool offset's ‖p_EH‖
-    [m] (the targets are the tool frame H).
+    [m] (the targets are the tool frame H). Several demos (takes): the square
+    fits the widest.
     """
-    extent = float(np.max(np.linalg.norm(demo.robot.positions[:, :2], axis=1)))
+    demos = [demo] if isinstance(demo, CollaborativeDemo) else list(demo)
+    extent = max(float(np.max(np.linalg.norm(d.robot.positions[:, :2], axis=1))) for d in demos)
     base = robot.workspace_center[:2]
     tool = 0.0 if tool_offset is None else float(np.linalg.norm(tool_offset.translation()))
     return PlacementBounds.around(reach=robot.reach() + tool, extent=extent, center=base)
 
 
-_TERM_NAMES = ("accuracy", "orientation", "human", "joints", "workspace")
+# The search runs on one take's cost or on several takes' summed cost.
+AnyCost = PlacementCost | SummedCost
 
 
-def _check_finite(breakdown: CostBreakdown, theta: np.ndarray) -> None:
-    """A non-finite φ is an error naming the term, never a result."""
-    if np.isfinite(breakdown.total):
-        return
-    bad = [name for name in _TERM_NAMES if not np.isfinite(getattr(breakdown, name))]
-    where = (
-        f"θ = ({theta[0]:.4g} m, {theta[1]:.4g} m, {theta[2]:.4g} rad)"
-        if np.all(np.isfinite(theta))
-        else f"θ = {theta.tolist()}"
-    )
-    raise NonFiniteCostError(
-        f"the placement cost is not finite at {where}: term(s) {', '.join(bad) or 'total'} "
-        f"= {[getattr(breakdown, name) for name in bad]}"
-        + (" (the workspace model's log density is not finite there)" if "human" in bad else "")
-    )
+def _take_costs(cost: AnyCost) -> list[PlacementCost]:
+    return list(cost.costs) if isinstance(cost, SummedCost) else [cost]
+
+
+def _for_each_take(cost: AnyCost, build: Callable[[PlacementCost], PlacementCost]) -> AnyCost:
+    """``build`` applied to the cost, or to every take's cost of a summed one."""
+    if isinstance(cost, SummedCost):
+        return SummedCost([build(c) for c in cost.costs], names=cost.names)
+    return build(cost)
 
 
 class _Evaluator:
@@ -118,23 +126,40 @@ class _Evaluator:
       the refinement on all frames starts cold.
     """
 
-    def __init__(self, cost: PlacementCost, method: str, *, warm: bool = False):
+    def __init__(self, cost: AnyCost, method: str, *, warm: bool = False):
         self.cost = cost
         self.method = method
-        self.warm = warm and method != "paper"
-        self.rest = np.tile(cost.robot.rest_posture, (cost.num_frames, 1))
+        # A summed cost has no one IK answer to start from: it starts cold.
+        self.warm = warm and method != "paper" and isinstance(cost, PlacementCost)
+        takes = _take_costs(cost)
+        # The paper's IK starts every frame from the rest posture.
+        rest = [np.tile(cost.robot.rest_posture, (c.num_frames, 1)) for c in takes]
+        self._from_rest: Callable[[np.ndarray], CostBreakdown]
+        if isinstance(cost, SummedCost):
+            summed = cost
+            self._from_rest = lambda theta: summed.evaluate(theta, q_init=rest, backend="drake")
+        else:
+            one = cost
+            self._from_rest = lambda theta: one.evaluate(theta, q_init=rest[0], backend="drake")
         self.q_accepted: np.ndarray | None = None
-        demo = cost.demo
-        self.points_xy = np.vstack([demo.robot.positions[:, :2], demo.human.positions[:, :2]])
+        # The descent's metric: how far every point of every take moves.
+        self.points_xy = np.vstack(
+            [
+                np.vstack([c.demo.robot.positions[:, :2], c.demo.human.positions[:, :2]])
+                for c in takes
+            ]
+        )
 
     def breakdown(self, theta: np.ndarray) -> tuple[CostBreakdown, np.ndarray | None]:
         """φ(θ) and, where the method has it for free, dφ/dθ (else None)."""
         if self.method == "paper":
-            breakdown = self.cost.evaluate(theta, q_init=self.rest, backend="drake")
+            breakdown = self._from_rest(theta)
             gradient = None
+        elif isinstance(self.cost, SummedCost):
+            breakdown, gradient = self.cost.evaluate_with_gradient(theta)
         else:
             breakdown, gradient = self.cost.evaluate_with_gradient(theta, q_init=self.q_accepted)
-        _check_finite(breakdown, np.asarray(theta, dtype=float))
+        check_finite(breakdown, np.asarray(theta, dtype=float))
         return breakdown, gradient
 
     def accept(self, breakdown: CostBreakdown | None) -> None:
@@ -332,19 +357,25 @@ def _restarts(
     return _restarts_in_series(evaluator, starts, bounds, descent, max_iterations, callback, bar)
 
 
-def _keyframe_cost(cost: PlacementCost, keyframes: int | None) -> PlacementCost | None:
+def _keyframe_cost(cost: AnyCost, keyframes: int | None) -> AnyCost | None:
     """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
 
     With N ≤ keyframes every frame is kept (the search stage then differs from
     the refinement only by its warm starts). None: no search stage.
     The human term depends only on the first frame, which is always kept.
+    A summed cost: each take on its own keyframes.
     """
-    demo = cost.demo
     if keyframes is None:
         return None
-    if demo.num_frames <= int(keyframes):
+    count = int(keyframes)
+    return _for_each_take(cost, lambda take: _keyframes_of(take, count))
+
+
+def _keyframes_of(cost: PlacementCost, keyframes: int) -> PlacementCost:
+    demo = cost.demo
+    if demo.num_frames <= keyframes:
         return cost
-    index = np.unique(np.round(np.linspace(0, demo.num_frames - 1, int(keyframes))).astype(int))
+    index = np.unique(np.round(np.linspace(0, demo.num_frames - 1, keyframes)).astype(int))
     scale = demo.num_frames / len(index)
     w = cost.weights
     weights = replace(
@@ -416,14 +447,40 @@ def _as_transform(tool_offset: object) -> Transform:
     return Transform(X)
 
 
-def _check_inputs(demo: object, workspace_model: object, callback: object) -> None:
-    if not isinstance(demo, CollaborativeDemo):
-        raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
-    if demo.num_frames < 2:
+def _takes(demo: object, demos: object) -> list[CollaborativeDemo]:
+    """The demonstrations to place: ``demo`` alone, or every one of ``demos``."""
+    if demos is None:
+        if demo is None:
+            raise InvalidInputError(
+                "no demonstration given: pass demo, or demos=[...] for one placement of "
+                "several takes"
+            )
+        takes = [demo]
+    elif demo is not None:
+        raise InvalidInputError("pass demo or demos=[...], not both")
+    elif isinstance(demos, CollaborativeDemo) or not isinstance(demos, list | tuple):
         raise InvalidInputError(
-            f"demo '{demo.name or 'demo'}' has {demo.num_frames} frame: a placement needs a "
-            "path of at least 2 frames"
+            f"demos must be a list of CollaborativeDemo, got {type(demos).__name__}"
         )
+    elif not demos:
+        raise InvalidInputError("demos is empty: give at least one demonstration")
+    else:
+        takes = list(demos)
+    for k, take in enumerate(takes):
+        label = "demo" if demos is None else f"demos[{k}]"
+        if not isinstance(take, CollaborativeDemo):
+            raise InvalidInputError(
+                f"{label} must be a CollaborativeDemo, got {type(take).__name__}"
+            )
+        if take.num_frames < 2:
+            raise InvalidInputError(
+                f"{label} '{take.name or 'demo'}' has {take.num_frames} frame: a placement "
+                "needs a path of at least 2 frames"
+            )
+    return takes  # type: ignore[return-value]
+
+
+def _check_inputs(workspace_model: object, callback: object) -> None:
     check_workspace_model(workspace_model)
     if callback is not None and not callable(callback):
         raise InvalidInputError(f"callback must be callable, got {type(callback).__name__}")
@@ -473,11 +530,13 @@ def resolve_scenario(
         raise ConfigError(str(err).removeprefix("scenario: ")) from err
 
 
+@overload
 def optimize_placement(
     demo: CollaborativeDemo,
     workspace_model: WorkspaceDensity,
     robot: Robot | None = None,
     *,
+    demos: None = None,
     scenario: Scenario | None = None,
     weights: CostWeights | None = None,
     bounds: PlacementBounds | None = None,
@@ -498,8 +557,72 @@ def optimize_placement(
     callback: PlacementCallback | None = None,
     progress: bool = True,
     check_plausible: bool = True,
-) -> PlacementResult:
+) -> PlacementResult: ...
+
+
+@overload
+def optimize_placement(
+    demo: None = None,
+    workspace_model: WorkspaceDensity | None = None,
+    robot: Robot | None = None,
+    *,
+    demos: Sequence[CollaborativeDemo],
+    scenario: Scenario | None = None,
+    weights: CostWeights | None = None,
+    bounds: PlacementBounds | None = None,
+    restarts: int | None = None,
+    seed: int | None = None,
+    ik_config: IkConfig | None = None,
+    batch_config: BatchIkConfig | None = None,
+    tool_offset: RigidTransform | np.ndarray | Transform | None = None,
+    z_offset: float | None = None,
+    x_center: npt.ArrayLike | None = None,
+    max_iterations: int | None = None,
+    descent: DescentConfig | None = None,
+    method: str | None = None,
+    workers: int | None = None,
+    keyframes: int | None | _FromScenario = FROM_SCENARIO,
+    refine: int | None = None,
+    cell: Cell | None = None,
+    callback: PlacementCallback | None = None,
+    progress: bool = True,
+    check_plausible: bool = True,
+) -> MultiTakeResult: ...
+
+
+def optimize_placement(
+    demo: CollaborativeDemo | None = None,
+    workspace_model: WorkspaceDensity | None = None,
+    robot: Robot | None = None,
+    *,
+    demos: Sequence[CollaborativeDemo] | None = None,
+    scenario: Scenario | None = None,
+    weights: CostWeights | None = None,
+    bounds: PlacementBounds | None = None,
+    restarts: int | None = None,
+    seed: int | None = None,
+    ik_config: IkConfig | None = None,
+    batch_config: BatchIkConfig | None = None,
+    tool_offset: RigidTransform | np.ndarray | Transform | None = None,
+    z_offset: float | None = None,
+    x_center: npt.ArrayLike | None = None,
+    max_iterations: int | None = None,
+    descent: DescentConfig | None = None,
+    method: str | None = None,
+    workers: int | None = None,
+    keyframes: int | None | _FromScenario = FROM_SCENARIO,
+    refine: int | None = None,
+    cell: Cell | None = None,
+    callback: PlacementCallback | None = None,
+    progress: bool = True,
+    check_plausible: bool = True,
+) -> PlacementResult | MultiTakeResult:
     """Find the placement θ* = (x, y, yaw) of ``demo`` that minimises φ(θ).
+
+    With ``demos=[...]`` instead (several takes of one task): the one θ* that
+    minimises Φ(θ) = Σ_k φ_k(θ), a layout that serves every take
+    (:class:`~drake_collab.summed_cost.SummedCost`); the answer is a
+    :class:`~drake_collab.MultiTakeResult` with each take measured at θ*.
 
     The problem is ``scenario`` (default ``Scenario()``: the iiwa14, default
     weights, 8 restarts, seed 0); every keyword argument below that is given
@@ -511,10 +634,13 @@ def optimize_placement(
     Args:
         demo: the human–human demonstration (its ``robot`` part is the arm's),
             at least 2 frames, positions [m].
-        workspace_model: where humans work in the cell: a fitted
+        workspace_model: (required) where humans work in the cell: a fitted
             :class:`~drake_collab.HumanWorkspaceModel` or any object with
             ``density``, ``log_density`` and ``log_density_gradient`` of (M, 3)
             positions [m] (:class:`~drake_collab.protocols.WorkspaceDensity`).
+        demos: several demonstrations (takes) placed together, in place of
+            ``demo``; each as ``demo``, lengths may differ. Keyframes then start
+            cold (no one IK answer to start the takes from).
         robot: the robot; default: ``scenario.robot.load()`` (the iiwa14). A
             ``Robot.from_plant`` robot works the same (the scenario then
             records no robot source).
@@ -559,7 +685,9 @@ def optimize_placement(
             demonstration are on one scale (within ×20, else an error: mm beside
             m, say). False: "I mean it", no check.
     """
-    _check_inputs(demo, workspace_model, callback)
+    takes = _takes(demo, demos)
+    _check_inputs(workspace_model, callback)
+    assert workspace_model is not None  # checked above
     scenario = resolve_scenario(
         scenario,
         weights=weights,
@@ -581,8 +709,9 @@ def optimize_placement(
     )
     if check_plausible:
         hint = "pass check_plausible=False (CLI: --no-plausibility-check) if it really is so"
-        plausibility.check_demo(demo, z_offset=scenario.z_offset, hint=hint)
-        plausibility.check_scale(workspace_model, demo, strict=True, hint=hint)
+        for take in takes:
+            plausibility.check_demo(take, z_offset=scenario.z_offset, hint=hint)
+            plausibility.check_scale(workspace_model, take, strict=True, hint=hint)
     if robot is None:
         if scenario.robot is None:
             raise ConfigError(
@@ -596,12 +725,17 @@ def optimize_placement(
     if scenario.method == "paper" and scenario.ik.joint_margin != 0:
         # The paper's IK knows only the joint limits.
         scenario.ik = replace(scenario.ik, joint_margin=0.0)
-    cost = PlacementCost.for_scenario(
-        scenario, robot=robot, demo=demo, workspace_model=workspace_model,
-        collision_blind=scenario.method == "paper",
-    )  # fmt: skip
-    method = scenario.method
-    if method != "paper" and robot.scene_graph is None and scenario.weights.clearance > 0:
+    costs = [
+        PlacementCost.for_scenario(
+            scenario,
+            robot=robot,
+            demo=take,
+            workspace_model=workspace_model,
+            collision_blind=scenario.method == "paper",
+        )  # fmt: skip
+        for take in takes
+    ]
+    if scenario.method != "paper" and robot.scene_graph is None and scenario.weights.clearance > 0:
         warnings.warn(
             f"robot '{robot.name}' has no SceneGraph, so no collision geometry: the placement "
             "does not keep clear of the cell or the partner (pass scene_graph= to "
@@ -609,14 +743,106 @@ def optimize_placement(
             PlacementWarning,
             stacklevel=2,
         )
-    bounds = scenario.placement_bounds() or default_bounds(
-        robot, demo, tool_offset=cost.tool_offset
+    search_bounds = scenario.placement_bounds() or default_bounds(
+        robot, takes, tool_offset=costs[0].tool_offset
     )
+    cost: AnyCost = costs[0] if demos is None else SummedCost(costs)
+    found = _search(cost, scenario, search_bounds, callback=callback, progress=progress)
+    with_cell, cell_error = _robot_with_cell(robot, scenario)
+    if cell_error is not None:
+        warnings.warn(f"no cell clearance reported: {cell_error}", PlacementWarning, stacklevel=2)
+    summed = sum_breakdowns(found.finals)
+    results = []
+    for k, (take_cost, final) in enumerate(zip(costs, found.finals, strict=True)):
+        tie = {} if demos is None else MultiTakeResult.take_metadata(
+            k, len(costs), summed, found.best
+        )  # fmt: skip
+        results.append(
+            _take_result(
+                take_cost,
+                final,
+                found,
+                robot=robot,
+                scenario=scenario,
+                with_cell=with_cell,
+                metadata=tie,
+            )  # fmt: skip
+        )
+    for result in results:
+        warn_unreachable(result)
+    if found.margin_relaxed:
+        worst = np.min([r.joint_margin.min(axis=0) for r in results], axis=0)
+        j = int(np.argmin(worst))
+        warnings.warn(
+            f"no placement found reaches every frame with every joint "
+            f"{np.rad2deg(scenario.ik.joint_margin):.0f}° inside its limits; the answer uses "
+            f"the plain limits (smallest margin {np.rad2deg(worst[j]):.1f}° at "
+            f"{results[0].joint_names[j]})",
+            PlacementWarning,
+            stacklevel=2,
+        )
+    if demos is None:
+        return results[0]
+    return MultiTakeResult(
+        theta=found.theta,
+        cost=summed,
+        takes=results,
+        history=results[0].history,
+        best_restart=found.best,
+        evaluations=found.evaluations,
+        frame_solves=found.frame_solves,
+        wall_time=found.wall_time,
+        scenario=scenario,
+    )
+
+
+@dataclass
+class _Found:
+    """What the restarts found: θ*, each take's final φ there, and the work it took."""
+
+    runs: list[_Run]
+    best: int
+    theta: Placement
+    finals: list[CostBreakdown]
+    margin_relaxed: bool
+    evaluations: int
+    frame_solves: int
+    wall_time: float
+    workers: int
+
+
+def _final_evaluations(cost: AnyCost, theta: Placement) -> list[CostBreakdown]:
+    """:func:`final_evaluation` of every take at θ, counted as the cost's own work."""
+    if isinstance(cost, PlacementCost):
+        return [final_evaluation(cost, theta)]
+    before = sum(c.frame_solves for c in cost.costs)
+    finals = [final_evaluation(c, theta) for c in cost.costs]
+    cost.evaluations += 2  # as final_evaluation: the batched path, then Drake's polish
+    cost.frame_solves += sum(c.frame_solves for c in cost.costs) - before
+    return finals
+
+
+def _reached(finals: list[CostBreakdown]) -> int:
+    """Frames reached, over every take."""
+    return sum(int(f.ik.success.sum()) for f in finals if f.ik is not None)
+
+
+def _search(
+    cost: AnyCost,
+    scenario: Scenario,
+    bounds: PlacementBounds,
+    *,
+    callback: PlacementCallback | None,
+    progress: bool,
+) -> _Found:
+    """The restarts, the refinement on every frame and the joint-margin fallback."""
+    method = scenario.method
     rng = np.random.default_rng(scenario.seed)
     starts = [bounds.sample(rng) for _ in range(scenario.restarts)]
     max_iterations = scenario.max_iterations
     worker_count = _worker_count(scenario.workers, len(starts), callback)
     coarse = _keyframe_cost(cost, scenario.keyframes) if method != "paper" else None
+    frames = sum(c.num_frames for c in _take_costs(cost))
     started = time.perf_counter()
     bar = tqdm(
         total=len(starts) * max_iterations,
@@ -625,6 +851,7 @@ def optimize_placement(
         unit="it",
         leave=False,
     )
+    relaxed_work = (0, 0)
     # The batched solver works on many tiny (7×7) systems: BLAS threads only
     # add overhead there (measured 2–5× slower), and worker processes are the
     # parallelism that pays.
@@ -657,20 +884,19 @@ def optimize_placement(
             candidates = list(range(len(runs)))
         best = min(candidates, key=lambda i: runs[i].final.total)
         theta = Placement.from_array(runs[best].history.thetas[-1])
-        best_cost = final_evaluation(cost, theta)
+        finals = _final_evaluations(cost, theta)
         margin_relaxed = False
-        assert best_cost.ik is not None
         stopped = any(run.stopped for run in runs)  # the callback said stop: stop
         if (
             not stopped
             and method != "paper"
             and scenario.ik.joint_margin > 0
-            and not best_cost.ik.success.all()
+            and _reached(finals) < frames
         ):
             # Reaching every frame comes before the joint margin: when no
             # placement found reaches them all inside the margin, finish the
             # best restarts with IK inside the plain limits.
-            loose = _relaxed_cost(cost)
+            loose = _for_each_take(cost, _relaxed_cost)
             ranked = sorted(candidates, key=lambda i: runs[i].final.total)[: scenario.refine]
             bar.reset(total=len(ranked) * max_iterations)
             fine = _restarts(_Evaluator(loose, method),
@@ -678,87 +904,114 @@ def optimize_placement(
                              scenario.descent, max_iterations, worker_count, None, bar)  # fmt: skip
             k = min(range(len(fine)), key=lambda k: fine[k].final.total)
             loose_theta = Placement.from_array(fine[k].history.thetas[-1])
-            loose_cost = final_evaluation(loose, loose_theta)
-            assert loose_cost.ik is not None
-            if loose_cost.ik.success.sum() > best_cost.ik.success.sum():
+            loose_finals = _final_evaluations(loose, loose_theta)
+            if _reached(loose_finals) > _reached(finals):
                 for i, run in zip(ranked, fine, strict=True):
                     runs[i] = runs[i].refined_by(run)
-                best, theta, best_cost, margin_relaxed = ranked[k], loose_theta, loose_cost, True
-                cost.evaluations += loose.evaluations
-                cost.frame_solves += loose.frame_solves
+                best, theta, finals, margin_relaxed = ranked[k], loose_theta, loose_finals, True
+                relaxed_work = (loose.evaluations, loose.frame_solves)
     finally:
         bar.close()
         limits.restore_original_limits()
-    history = [run.history for run in runs]
     # (With few frames the search stage runs on `cost` itself: count it once.)
     separate = coarse is not None and coarse is not cost
     coarse_work = (
         (coarse.evaluations, coarse.frame_solves) if separate and coarse is not None else (0, 0)
     )
-    evaluations = cost.evaluations + coarse_work[0] + sum(run.evaluations for run in runs)
-    frame_solves = cost.frame_solves + coarse_work[1] + sum(run.frame_solves for run in runs)
-    wall_time = time.perf_counter() - started
-    ik = best_cost.ik
-    assert ik is not None
-    result = PlacementResult(
+    return _Found(
+        runs=runs,
+        best=best,
         theta=theta,
-        cost=best_cost,
-        times=demo.times.copy(),
+        finals=finals,
+        margin_relaxed=margin_relaxed,
+        evaluations=cost.evaluations + coarse_work[0] + relaxed_work[0]
+        + sum(run.evaluations for run in runs),
+        frame_solves=cost.frame_solves + coarse_work[1] + relaxed_work[1]
+        + sum(run.frame_solves for run in runs),
+        wall_time=time.perf_counter() - started,
+        workers=worker_count,
+    )  # fmt: skip
+
+
+def _take_result(
+    cost: PlacementCost,
+    final: CostBreakdown,
+    found: _Found,
+    *,
+    robot: Robot,
+    scenario: Scenario,
+    with_cell: Robot | None,
+    metadata: dict,
+) -> PlacementResult:
+    """One take's :class:`PlacementResult` at the θ* the search found."""
+    ik = final.ik
+    assert ik is not None
+    placed = cost.placed(found.theta)
+    return PlacementResult(
+        theta=found.theta,
+        cost=final,
+        times=cost.demo.times.copy(),
         q=ik.q,
         position_error=ik.position_error,
         orientation_error=ik.orientation_error,
         reachable=ik.success.copy(),
-        placed_demo=cost.placed(theta),
-        history=history,
-        best_restart=best,
-        evaluations=evaluations,
-        frame_solves=frame_solves,
-        wall_time=wall_time,
+        placed_demo=placed,
+        history=[run.history for run in found.runs],
+        best_restart=found.best,
+        evaluations=found.evaluations,
+        frame_solves=found.frame_solves,
+        wall_time=found.wall_time,
         joint_names=list(robot.joint_names),
         lower_limits=robot.lower_limits.copy(),
         upper_limits=robot.upper_limits.copy(),
         velocity_limits=robot.velocity_limits.copy(),
         robot_name=robot.name,
-        method=method,
-        metadata={"workers": worker_count, "joint_margin_relaxed": margin_relaxed},
+        method=scenario.method,
+        metadata={
+            "workers": found.workers,
+            "joint_margin_relaxed": found.margin_relaxed,
+            **metadata,
+        },  # fmt: skip
         scenario=scenario,
-        human_comfort=cost.human_comfort(cost.placed(theta)),
-        **_exact_clearances(robot, scenario, cost, cost.placed(theta), ik.q),
+        human_comfort=cost.human_comfort(placed),
+        **_exact_clearances(robot, with_cell, scenario, cost, placed, ik.q),
     )
-    warn_unreachable(result)
-    if margin_relaxed:
-        worst = result.joint_margin.min(axis=0)
-        j = int(np.argmin(worst))
-        warnings.warn(
-            f"no placement found reaches every frame with every joint "
-            f"{np.rad2deg(scenario.ik.joint_margin):.0f}° inside its limits; the answer uses "
-            f"the plain limits (smallest margin {np.rad2deg(worst[j]):.1f}° at "
-            f"{result.joint_names[j]})",
-            PlacementWarning,
-            stacklevel=2,
-        )
-    return result
 
 
-def _exact_clearances(
-    robot: Robot, scenario: Scenario, cost: PlacementCost, placed: CollaborativeDemo, q: np.ndarray
-) -> dict[str, np.ndarray | None]:
-    """The reported clearances [m] per frame, by Drake's SceneGraph (None: not measurable).
+def _robot_with_cell(robot: Robot, scenario: Scenario) -> tuple[Robot | None, str | None]:
+    """The robot in a diagram that holds the cell's geometry (None: no cell), or why not.
 
     The cell's geometry must be in the robot's diagram: a robot rebuilt from
     its source with the cell, or a user's plant that already holds it.
     """
+    if robot.scene_graph is None or scenario.cell is None:
+        return None, None
+    source = getattr(robot, "source", None)
+    try:
+        return (source.load(cell=scenario.cell) if source is not None else robot), None
+    except DrakeCollabError as err:
+        return None, str(err)
+
+
+def _exact_clearances(
+    robot: Robot,
+    with_cell: Robot | None,
+    scenario: Scenario,
+    cost: PlacementCost,
+    placed: CollaborativeDemo,
+    q: np.ndarray,
+) -> dict[str, np.ndarray | None]:
+    """The reported clearances [m] per frame, by Drake's SceneGraph (None: not measurable)."""
     config = scenario.clearance
     out: dict[str, np.ndarray | None] = {"clearance": None, "human_clearance": None}
     if robot.scene_graph is None:
         return out
-    if scenario.cell is not None:
-        source = getattr(robot, "source", None)
+    if with_cell is not None:
         try:
-            with_cell = source.load(cell=scenario.cell) if source is not None else robot
             out["clearance"] = cell_clearance(with_cell, q)
         except DrakeCollabError as err:
-            warnings.warn(f"no cell clearance reported: {err}", PlacementWarning, stacklevel=3)
+            # stacklevel: the caller of optimize_placement (via _take_result).
+            warnings.warn(f"no cell clearance reported: {err}", PlacementWarning, stacklevel=4)
     bodies = None
     if cost.partner_bodies is not None:
         bodies = {name: placed.bodies[name] for name in cost.partner_bodies}

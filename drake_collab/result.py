@@ -587,9 +587,10 @@ def warn_unreachable(result: PlacementResult) -> None:
 
     if not result.all_reachable:
         missed = np.flatnonzero(~result.reachable)
+        name = result.placed_demo.name
         warnings.warn(
             f"the best placement reaches {int(result.reachable.sum())}/{len(result.reachable)} "
-            f"frames (first unreached frame {missed[0]}, max position error "
+            f"frames{f' of {name!r}' if name else ''} (first unreached frame {missed[0]}, max position error "
             f"{1e3 * result.position_error.max():.1f} mm): the demonstration may be out of "
             "reach everywhere in the bounds",
             PlacementWarning,

@@ -83,7 +83,7 @@ def optimize_roles(
         raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
     answers = []
     for role, part in (("recorded", demo), ("swapped", demo.swapped())):
-        result = optimize_placement(part, workspace_model, robot, **options)  # type: ignore[arg-type]
+        result = optimize_placement(part, workspace_model, robot, **options)  # type: ignore[call-overload]
         label = str((part.metadata or {}).get("robot_role", role))
         answers.append(RoleResult(role, label, result))
     return sorted(answers, key=lambda a: (-a.requirements, a.result.cost.total))

@@ -135,3 +135,11 @@ def test_the_documented_example_loads(tmp_path):
     np.testing.assert_allclose(X.translation(), [0.0, 0.0, 0.05])
     np.testing.assert_allclose(X.rotation().ToRollPitchYaw().yaw_angle(), math.pi / 2)
     assert scenario.cell is not None and len(scenario.cell.tables) == 1
+
+
+def test_no_keyframes_survives_the_trip_through_yaml():
+    # Drake's writer leaves None out; read back, that would be the default 40.
+    scenario = Scenario(keyframes=None)
+    assert Scenario.from_yaml(scenario.to_yaml()).keyframes is None
+    assert scenario.canonical().keyframes is None
+    assert Scenario().canonical().keyframes == 40
