@@ -138,9 +138,7 @@ def test_one_placement_for_two_takes_is_a_minimum_of_their_summed_cost(
         assert take.position_error.max() < 5e-3
         np.testing.assert_array_equal(take.times, demo.times)
     np.testing.assert_allclose(result.take_costs.sum(), result.cost.total, rtol=1e-12)
-    assert result.cost.total == pytest.approx(
-        sum(t.cost.total for t in result.takes), rel=1e-12
-    )
+    assert result.cost.total == pytest.approx(sum(t.cost.total for t in result.takes), rel=1e-12)
     assert "take_b" in result.summary() and "2 takes" in result.summary()
     # θ* is a minimum of Φ = φ_a + φ_b, not of either take's φ alone.
     summed = SummedCost([PlacementCost(iiwa, take, model, weights=WEIGHTS) for take in takes])
@@ -208,8 +206,12 @@ def test_one_take_through_demos_is_the_single_take_search_to_the_bit(iiwa, takes
 
 def test_worker_processes_find_the_same_placement(iiwa, takes, model):
     options = dict(weights=WEIGHTS, seed=1, restarts=2, max_iterations=15, progress=False)
-    serial = optimize_placement(workspace_model=model, robot=iiwa, demos=takes, workers=1, **options)
-    forked = optimize_placement(workspace_model=model, robot=iiwa, demos=takes, workers=2, **options)
+    serial = optimize_placement(
+        workspace_model=model, robot=iiwa, demos=takes, workers=1, **options
+    )
+    forked = optimize_placement(
+        workspace_model=model, robot=iiwa, demos=takes, workers=2, **options
+    )
     assert forked.theta == serial.theta
     assert forked.evaluations == serial.evaluations
     assert forked.frame_solves == serial.frame_solves
@@ -234,9 +236,7 @@ def test_a_shifted_take_moves_the_per_take_optimum_and_the_shared_one_does_at_le
     for take in both:
         alone = optimize_placement(take, model, iiwa, **options)
         # Φ at that take's own optimum is no better than Φ at the shared optimum.
-        assert robust.cost.total <= summed.evaluate(alone.theta, backend="batch").total * (
-            1 + 1e-6
-        )
+        assert robust.cost.total <= summed.evaluate(alone.theta, backend="batch").total * (1 + 1e-6)
     assert robust.all_reached
 
 
