@@ -591,8 +591,8 @@ def warn_unreachable(result: PlacementResult) -> None:
         warnings.warn(
             f"the best placement reaches {int(result.reachable.sum())}/{len(result.reachable)} "
             f"frames{f' of {name!r}' if name else ''} (first unreached frame {missed[0]}, max "
-            f"position error {1e3 * result.position_error.max():.1f} mm): the demonstration may be out of "
-            "reach everywhere in the bounds",
+            f"position error {1e3 * result.position_error.max():.1f} mm): the demonstration "
+            "may be out of reach everywhere in the bounds",
             PlacementWarning,
             stacklevel=3,
         )
