@@ -19,6 +19,7 @@ takes it (``scenario=``), every saved result carries it, and
     seed: 0
     workers: null        # null: one process per core
     keyframes: 40        # null: search on every frame, cold
+    starts: [[0.4, -0.2, 0.8]]   # also start here, [x m, y m, yaw rad] (default: none)
 """
 
 # No `from __future__ import annotations` here: Drake's YAML reader needs the
@@ -111,6 +112,9 @@ class Scenario:
         max_iterations: descent iterations per restart at most (≥ 0).
         keyframes: frames of the search stage (≥ 2); None: no search stage.
         refine: restarts finished on every frame after the search stage (≥ 1).
+        starts: placements the search starts from besides the random restarts,
+            each [x m, y m, yaw rad] inside the bounds (a take's own θ*, say,
+            for one placement of several takes); each is finished on every frame.
         clearance: the margins kept from the cell and the partner, the handover zone.
     """
 
@@ -131,6 +135,7 @@ class Scenario:
     max_iterations: int = 100
     keyframes: int | None = 40
     refine: int = 2
+    starts: list[list[float]] = field(default_factory=list)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
 
     def validate(self) -> "Scenario":
@@ -186,6 +191,14 @@ class Scenario:
                 raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center!r}")
         if self.tool_offset is not None:
             self.tool_offset_transform()
+        if not isinstance(self.starts, list):
+            raise ConfigError(f"starts must be a list of [x, y, yaw], got {self.starts!r}")
+        for k, start in enumerate(self.starts):
+            values = np.asarray(start, dtype=object)
+            if values.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in values):
+                raise ConfigError(
+                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {start!r}"
+                )
         return self
 
     # ----------------------------------------------------------- conversions

@@ -486,6 +486,28 @@ def _check_inputs(workspace_model: object, callback: object) -> None:
         raise InvalidInputError(f"callback must be callable, got {type(callback).__name__}")
 
 
+def _as_starts(starts: object) -> list[list[float]]:
+    """Placements or (x, y, yaw) triples as the scenario's ``starts`` list."""
+    if isinstance(starts, np.ndarray) and starts.ndim == 2:
+        starts = list(starts)
+    elif isinstance(starts, Placement | np.ndarray) or not isinstance(starts, list | tuple):
+        starts = [starts]
+    out = []
+    for k, start in enumerate(starts):
+        values = start.to_array() if isinstance(start, Placement) else start
+        try:
+            theta = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise InvalidInputError(f"starts[{k}] is not (x, y, yaw): {start!r}") from err
+        if theta.shape != (3,) or not np.all(np.isfinite(theta)):
+            raise InvalidInputError(
+                f"starts[{k}] must be a Placement or 3 finite numbers (x [m], y [m], yaw [rad]), "
+                f"got {start!r}"
+            )
+        out.append(theta.tolist())
+    return out
+
+
 def resolve_scenario(
     scenario: Scenario | None = None,
     **overrides: object,
@@ -516,6 +538,8 @@ def resolve_scenario(
             if center.shape != (3,) or not np.all(np.isfinite(center)):
                 raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {value!r}")
             value = center.tolist()
+        elif name == "starts":
+            value = _as_starts(value)
         elif name in ("z_offset",):
             value = float(value)  # type: ignore[arg-type]
         elif name in ("restarts", "seed", "max_iterations", "workers", "keyframes", "refine"):
@@ -553,6 +577,7 @@ def optimize_placement(
     workers: int | None = None,
     keyframes: int | None | _FromScenario = FROM_SCENARIO,
     refine: int | None = None,
+    starts: Sequence[Placement | npt.ArrayLike] | None = None,
     cell: Cell | None = None,
     callback: PlacementCallback | None = None,
     progress: bool = True,
@@ -583,6 +608,7 @@ def optimize_placement(
     workers: int | None = None,
     keyframes: int | None | _FromScenario = FROM_SCENARIO,
     refine: int | None = None,
+    starts: Sequence[Placement | npt.ArrayLike] | None = None,
     cell: Cell | None = None,
     callback: PlacementCallback | None = None,
     progress: bool = True,
@@ -612,6 +638,7 @@ def optimize_placement(
     workers: int | None = None,
     keyframes: int | None | _FromScenario = FROM_SCENARIO,
     refine: int | None = None,
+    starts: Sequence[Placement | npt.ArrayLike] | None = None,
     cell: Cell | None = None,
     callback: PlacementCallback | None = None,
     progress: bool = True,
@@ -674,6 +701,9 @@ def optimize_placement(
             continue cold on every frame, so θ* is a local optimum of the full
             φ. None: every restart descends cold on every frame.
         refine: how many keyframe restarts are finished on every frame.
+        starts: placements to start from besides the random restarts, each a
+            Placement or (x [m], y [m], yaw [rad]) inside the bounds (say, each
+            take's own θ* for ``demos=[...]``); each is finished on every frame.
         cell: the robot's surroundings (:class:`~drake_collab.Cell`), recorded in
             the scenario.
         callback: ``callback(restart, iteration, theta: Placement, cost: float)``;
@@ -705,6 +735,7 @@ def optimize_placement(
         workers=workers,
         keyframes=keyframes,
         refine=refine,
+        starts=starts,
         cell=cell,
     )
     if check_plausible:
@@ -839,6 +870,20 @@ def _search(
     method = scenario.method
     rng = np.random.default_rng(scenario.seed)
     starts = [bounds.sample(rng) for _ in range(scenario.restarts)]
+    # The given starts come after the random ones (whose draws they leave as they were).
+    given = list(range(len(starts), len(starts) + len(scenario.starts)))
+    for k, start in enumerate(scenario.starts):
+        theta0 = np.asarray(start, dtype=float)
+        projected = bounds.project(theta0)  # a free yaw is wrapped, never clipped
+        if not np.allclose(projected[:2], theta0[:2], rtol=0.0, atol=1e-12) or (
+            not bounds.yaw_is_free and not np.isclose(projected[2], theta0[2], rtol=0.0)
+        ):
+            raise InvalidInputError(
+                f"starts[{k}] = {np.round(theta0, 4).tolist()} is outside the search bounds "
+                f"(x {bounds.lower[0]:.3g}..{bounds.upper[0]:.3g} m, y {bounds.lower[1]:.3g}.."
+                f"{bounds.upper[1]:.3g} m, yaw {bounds.lower[2]:.3g}..{bounds.upper[2]:.3g} rad)"
+            )
+        starts.append(projected)
     max_iterations = scenario.max_iterations
     worker_count = _worker_count(scenario.workers, len(starts), callback)
     coarse = _keyframe_cost(cost, scenario.keyframes) if method != "paper" else None
@@ -866,6 +911,8 @@ def _search(
             ranked = [
                 int(i) for i in np.argsort([run.final.total for run in runs])[: scenario.refine]
             ]
+            # A start the caller gave is always finished on every frame.
+            ranked += [i for i in given if i not in ranked]
             bar.reset(total=len(ranked) * max_iterations)
             fine = _restarts(
                 _Evaluator(cost, method),

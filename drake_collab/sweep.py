@@ -49,6 +49,18 @@ What the user reads: ``out_dir/summary.csv`` (one row per job, see
 per demonstration, best robot per cell, spread of θ across takes, with PNG
 plots beside it); see :mod:`drake_collab.sweep_report`.
 
+Robust placement across takes (``run_sweep(..., robust=True)``, ``robust: true``
+in the sweep file, ``--robust``): the jobs that share cell, robot, role,
+workspace file (its bytes) and scenario are the takes of one group; each group
+of two or more takes is one more task, ``optimize_placement(demos=[...])``,
+one θ for all of them with the cost summed over the takes. Each take is read
+as its job reads it (its role applied); the group's result is the folder
+``out_dir/robust/<cell>__<robot>__<role>/`` (:class:`~drake_collab.MultiTakeResult`,
+written whole or not at all), resumable like a job (its hash: the takes'
+input hashes and the group's labels). ``out_dir/robust.csv`` (see
+:data:`drake_collab.sweep_report.ROBUST_COLUMNS`) sets each group against the
+sum of its takes' own optima, and ``index.html`` shows both per take.
+
 The command line, ``drake-collab sweep SWEEP.yaml --out DIR [--scheduler ADDRESS]
 [--workers N]``, reads a :class:`SweepConfig` (see its docstring for the YAML).
 This module defines no ``from __future__ import annotations``: Drake's YAML
@@ -67,6 +79,7 @@ import logging
 import math
 import os
 import re
+import shutil
 import socket
 import sys
 import threading
@@ -75,7 +88,7 @@ import traceback
 import uuid
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -91,9 +104,11 @@ from drake_collab.exceptions import (
 if TYPE_CHECKING:
     from distributed import Client
 
+    from drake_collab import sweep_report
     from drake_collab.cell import Cell
     from drake_collab.config import Scenario
     from drake_collab.demo import CollaborativeDemo
+    from drake_collab.multi_take_result import MultiTakeResult
     from drake_collab.result import PlacementResult
     from drake_collab.robot import Robot, RobotSource
     from drake_collab.workspace_model import HumanWorkspaceModel
@@ -134,6 +149,9 @@ _ONE_THREAD = {
         "NUMEXPR_NUM_THREADS",
     )
 }
+# What may differ between the takes of one robust group: how each demonstration is read.
+_PER_TAKE_INPUTS = ("demo_sha256", "human_body", "robot_body", "max_gap")
+_ROBUST_DIR = "robust"
 # A scheduler restart cancels every task; a job is resubmitted this many times at most.
 _MAX_RESUBMISSIONS = 3
 # summary.csv is rewritten while the sweep runs at most this often [s], so even a
@@ -241,6 +259,35 @@ class _Task:
     inputs_hash: str
     result_path: str
     labels: dict[str, str]
+    # Jobs with the same key are takes of one cell: same cell, robot (and its model
+    # file's bytes), role, workspace file bytes and scenario.
+    group_key: str = ""
+
+
+@dataclass(frozen=True)
+class _Take:
+    """How one take of a robust group is read: its job's demonstration file and role."""
+
+    name: str
+    demo: str
+    human_body: str | None
+    robot_body: str | None
+    max_gap: float
+    role: str
+
+
+@dataclass(frozen=True)
+class _RobustTask:
+    """What travels to a worker for one robust group: its takes, the shared inputs, a hash."""
+
+    name: str
+    takes: tuple[_Take, ...]
+    workspace: str
+    workspace_sha: str
+    scenario_yaml: str
+    inputs_hash: str
+    result_path: str
+    labels: dict[str, str]
 
 
 # --------------------------------------------------------------------------- the summary
@@ -270,6 +317,13 @@ class SweepSummary:
         wall_time: seconds the sweep took.
         workers: worker threads of the cluster that ran it (0: nothing ran).
         summary_csv, index_html: the files written.
+        robust: whether one placement per group of takes was asked for
+            (``run_sweep(robust=True)``).
+        robust_computed, robust_skipped, robust_failed, robust_not_run: robust
+            group names (``out_dir/robust/<group>/``), as for jobs.
+        robust_errors: group name → the error that failed it.
+        robust_rows: one row per group (the columns of ``robust.csv``).
+        robust_csv: ``out_dir/robust.csv`` (None without ``robust``).
     """
 
     out_dir: Path
@@ -283,11 +337,19 @@ class SweepSummary:
     workers: int = 0
     summary_csv: Path | None = None
     index_html: Path | None = None
+    robust: bool = False
+    robust_computed: list[str] = field(default_factory=list)
+    robust_skipped: list[str] = field(default_factory=list)
+    robust_failed: list[str] = field(default_factory=list)
+    robust_not_run: list[str] = field(default_factory=list)
+    robust_errors: dict[str, str] = field(default_factory=dict)
+    robust_rows: list[dict[str, Any]] = field(default_factory=list)
+    robust_csv: Path | None = None
 
     @property
     def ok(self) -> bool:
-        """Every job has a result (computed now or before)."""
-        return not self.failed and not self.not_run
+        """Every job and every robust group has a result (computed now or before)."""
+        return not (self.failed or self.not_run or self.robust_failed or self.robust_not_run)
 
     def __str__(self) -> str:
         lines = [
@@ -299,6 +361,16 @@ class SweepSummary:
         ]
         for name in self.failed:
             lines.append(f"  failed {name}: {self.errors.get(name, '')}")
+        if self.robust:
+            groups = len(self.robust_rows)
+            lines.append(
+                f"  robust placement: {groups} group{'s' if groups != 1 else ''} of >= 2 takes: "
+                f"{len(self.robust_computed)} computed, {len(self.robust_skipped)} skipped, "
+                f"{len(self.robust_failed)} failed"
+                + (f", {len(self.robust_not_run)} not run" if self.robust_not_run else "")
+            )
+            for name in self.robust_failed:
+                lines.append(f"  failed robust {name}: {self.robust_errors.get(name, '')}")
         if self.index_html is not None:
             lines.append(f"  -> {self.index_html}")
         return "\n".join(lines)
@@ -451,6 +523,8 @@ class _Preparer:
             "scenario": scenario_yaml,
         }
         inputs_hash = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+        shared = {k: inputs[k] for k in inputs if k not in _PER_TAKE_INPUTS}
+        group_key = hashlib.sha256(json.dumps(shared, sort_keys=True).encode()).hexdigest()
         return _Task(
             name=job.name,
             demo=str(demo),
@@ -470,6 +544,7 @@ class _Preparer:
                 "cell": cell_label,
                 "role": job.role,
             },
+            group_key=group_key,
         )
 
 
@@ -511,13 +586,97 @@ def _finished_row(task: _Task) -> dict[str, Any] | None:
     return dict(row) if isinstance(row, dict) else None
 
 
+# --------------------------------------------------------------------------- robust groups
+def _group_name(labels: Sequence[str]) -> str:
+    """A safe file name from a group's cell, robot and role labels."""
+    name = "__".join(_safe(p) for p in labels if p) or "takes"
+    if not _NAME.fullmatch(name):
+        name = ("g" + name)[:128]
+    return name
+
+
+def _robust_groups(tasks: Sequence[_Task], out_dir: Path) -> list[_RobustTask]:
+    """The sweep's takes of one cell, robot, role, workspace and scenario, where >= 2.
+
+    Jobs with the same inputs (the same take twice) count once. Groups are in
+    the order of their first job; each is named ``<cell>__<robot>__<role>``,
+    with a short hash of its shared inputs where those labels would repeat
+    (ignoring case, as for job names).
+    """
+    members: dict[str, dict[str, _Task]] = {}
+    for task in tasks:
+        members.setdefault(task.group_key, {}).setdefault(task.inputs_hash, task)
+    groups = [list(takes.values()) for takes in members.values() if len(takes) >= 2]
+    names = [
+        _group_name([g[0].labels["cell"], g[0].labels["robot"], g[0].labels["role"]])
+        for g in groups
+    ]
+    repeated = {n.lower() for n in names if sum(m.lower() == n.lower() for m in names) > 1}
+    out = []
+    for name, group in zip(names, groups, strict=True):
+        first = group[0]
+        if name.lower() in repeated:
+            name = f"{name[:118]}__{first.group_key[:8]}"
+        labels = {
+            "group": name,
+            "cell": first.labels["cell"],
+            "robot": first.labels["robot"],
+            "role": first.labels["role"],
+            "workspace": first.labels["workspace"],
+        }
+        inputs = {
+            "format": _FORMAT,
+            "kind": "robust",
+            "labels": [labels["cell"], labels["robot"], labels["role"]],
+            "takes": [t.inputs_hash for t in group],
+        }
+        out.append(
+            _RobustTask(
+                name=name,
+                takes=tuple(
+                    _Take(t.name, t.demo, t.human_body, t.robot_body, t.max_gap, t.role)
+                    for t in group
+                ),
+                workspace=first.workspace,
+                workspace_sha=first.workspace_sha,
+                scenario_yaml=first.scenario_yaml,
+                inputs_hash=hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest(),
+                result_path=str(out_dir / _ROBUST_DIR / name),
+                labels=labels,
+            )
+        )
+    return out
+
+
+def _finished_robust_row(task: _RobustTask) -> dict[str, Any] | None:
+    """The stored row if the group's folder holds every take with the same inputs."""
+    folder = Path(task.result_path)
+    record = _stored_record(folder / "take_000.npz")
+    if record is None or record.get("inputs_hash") != task.inputs_hash:
+        return None
+    if not all((folder / f"take_{i:03d}.npz").is_file() for i in range(len(task.takes))):
+        return None
+    row = record.get("row")
+    return dict(row) if isinstance(row, dict) else None
+
+
 _TEMPORARY = re.compile(r"\.(?P<target>.+)\.[A-Za-z0-9_]{8}(?P<suffix>\.[A-Za-z0-9]+)")
+# atomic_directory's folders: ``.<name>.XXXXXXXX`` and ``.<name>.old.XXXXXXXX``.
+_TEMPORARY_DIR = re.compile(r"\.(?P<target>.+?)(\.old)?\.[A-Za-z0-9_]{8}")
 
 
-def _remove_temporaries(out_dir: Path, names: Iterable[str]) -> list[Path]:
-    """Delete temporary files a killed writer left behind for files this sweep writes."""
-    ours = {f"{name}.npz" for name in names} | {"summary.csv", "index.html", _MARKER}
+def _remove_temporaries(
+    out_dir: Path, names: Iterable[str], group_names: Iterable[str] = ()
+) -> list[Path]:
+    """Delete temporaries a killed writer left behind for the files and folders we write."""
+    ours = {f"{name}.npz" for name in names} | {"summary.csv", "robust.csv", "index.html", _MARKER}
     removed = []
+    groups = set(group_names)
+    for path in (out_dir / _ROBUST_DIR).glob(".*") if groups else ():
+        match = _TEMPORARY_DIR.fullmatch(path.name)
+        if match is not None and match["target"] in groups and path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
     for path in out_dir.glob(".*"):
         match = _TEMPORARY.fullmatch(path.name)
         if match is None or not path.is_file():
@@ -670,6 +829,7 @@ def run_sweep(
     progress: bool = True,
     retries: int = 2,
     report: bool = True,
+    robust: bool = False,
 ) -> SweepSummary:
     """Run every job not already done on a Dask cluster; write ``summary.csv`` and ``index.html``.
 
@@ -688,6 +848,13 @@ def run_sweep(
             errors are caught and reported, not retried; a worker's death is
             rescheduled by Dask independently of this).
         report: write ``index.html`` and its plots (``summary.csv`` is always written).
+        robust: also find one placement for every group of >= 2 takes that share
+            cell, robot, role, workspace file and scenario
+            (``optimize_placement(demos=[...])``, the cost summed over the
+            takes): one more task per group, written atomically as
+            ``out_dir/robust/<group>/`` (:class:`~drake_collab.MultiTakeResult`),
+            skipped when there with the same inputs; ``out_dir/robust.csv``
+            compares each with its takes' own optima.
 
     Raises:
         InvalidInputError: bad jobs (types, repeated names), an ``out_dir`` that
@@ -707,14 +874,16 @@ def run_sweep(
             raise InvalidInputError(f"n_workers must be an integer >= 1, got {n_workers!r}")
     if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
         raise InvalidInputError(f"retries must be an integer >= 0, got {retries!r}")
+    if not isinstance(robust, bool):
+        raise InvalidInputError(f"robust must be True or False, got {robust!r}")
     out = Path(out_dir).resolve()
     _claim(out)
-    _remove_temporaries(out, [job.name for job in jobs])
-    summary = SweepSummary(out_dir=out)
+    summary = SweepSummary(out_dir=out, robust=robust)
     rows: dict[str, dict[str, Any]] = {}
     status: dict[str, str] = {}
     preparer = _Preparer(out)
-    pending: list[_Task] = []
+    prepared: list[_Task] = []
+    pending: list[_Task | _RobustTask] = []
     for job in jobs:
         try:
             task = preparer.task(job)
@@ -722,6 +891,7 @@ def run_sweep(
             rows[job.name] = {**_labels_row(job), "status": "failed", "error": _one_line(err)}
             status[job.name] = "failed"
             continue
+        prepared.append(task)
         row = _finished_row(task)
         if row is not None:
             rows[job.name] = {**row, "status": "skipped"}
@@ -730,21 +900,56 @@ def run_sweep(
             rows[job.name] = {**task.labels, "name": job.name, "status": "not run"}
             pending.append(task)
 
+    groups = _robust_groups(prepared, out) if robust else []
+    robust_rows: dict[str, dict[str, Any]] = {}
+    robust_status: dict[str, str] = {}
+    unprepared = [job for job in jobs if status.get(job.name) == "failed"]
+    for group in groups:
+        row = _finished_robust_row(group)
+        if row is not None:
+            robust_rows[group.name] = {**row, "status": "skipped"}
+            robust_status[group.name] = "skipped"
+        else:
+            robust_rows[group.name] = {
+                **group.labels,
+                "takes": len(group.takes),
+                "members": ";".join(t.name for t in group.takes),
+                "status": "not run",
+            }
+            # Groups first: each solves all its takes at every step, so the longest go first.
+            pending.insert(sum(isinstance(t, _RobustTask) for t in pending), group)
+    group_names = [group.name for group in groups]
+    _remove_temporaries(out, [job.name for job in jobs], group_names)
+
     csv_path = out / "summary.csv"
+    robust_csv_path = out / "robust.csv"
 
     def ordered_rows() -> list[dict[str, Any]]:
         return [rows[job.name] for job in jobs]
 
+    def record(task: "_Task | _RobustTask", row: dict[str, Any]) -> None:
+        if isinstance(task, _RobustTask):
+            robust_rows[task.name] = row
+            robust_status[task.name] = row["status"]
+        else:
+            rows[task.name] = row
+            status[task.name] = row["status"]
+
     def finish() -> SweepSummary:
         # Nothing of ours writes into out_dir any more: the last temporaries can go.
-        _remove_temporaries(out, [job.name for job in jobs])
+        _remove_temporaries(out, [job.name for job in jobs], group_names)
         for task in pending:
-            if task.name not in status:
+            name = task.name
+            if isinstance(task, _RobustTask):
+                if name not in robust_status:
+                    row = _finished_robust_row(task)
+                    if row is not None:
+                        record(task, {**row, "status": "computed"})
+            elif name not in status:
                 # Written by a worker whose answer never reached us (Ctrl-C, say).
                 row = _finished_row(task)
                 if row is not None:
-                    rows[task.name] = row
-                    status[task.name] = "computed"
+                    record(task, {**row, "status": "computed"})
         for job in jobs:
             state = status.get(job.name, "not run")
             {
@@ -756,6 +961,27 @@ def run_sweep(
                 summary.errors[job.name] = str(rows[job.name].get("error", ""))
         summary.rows = ordered_rows()
         summary.summary_csv = sweep_report.write_summary_csv(summary.rows, csv_path)
+        if robust:
+            by_name = {row["name"]: row for row in summary.rows}
+            summary.robust_rows = []
+            for group in groups:
+                state = robust_status.get(group.name, "not run")
+                {
+                    "computed": summary.robust_computed,
+                    "skipped": summary.robust_skipped,
+                    "failed": summary.robust_failed,
+                }.get(state, summary.robust_not_run).append(group.name)
+                row = dict(robust_rows[group.name])
+                row["status"] = state
+                if state == "failed":
+                    summary.robust_errors[group.name] = str(row.get("error", ""))
+                left_out = _left_out(group, unprepared)
+                if left_out:
+                    note = f"left out (failed before running): {', '.join(left_out)}"
+                    row["notes"] = "; ".join(n for n in (row.get("notes"), note) if n)
+                members = [by_name[t.name] for t in group.takes]
+                summary.robust_rows.append(sweep_report.compare_with_takes(row, members))
+            summary.robust_csv = sweep_report.write_robust_csv(summary.robust_rows, robust_csv_path)
         summary.wall_time = time.perf_counter() - started
         return summary
 
@@ -766,12 +992,13 @@ def run_sweep(
             last_write[0] = time.monotonic()
             sweep_report.write_summary_csv(ordered_rows(), csv_path)
 
+    done_before = sum(1 for s in status.values() if s in ("skipped", "failed"))
     bar = tqdm(
-        total=len(jobs),
-        initial=len(jobs) - len(pending),
+        total=len(jobs) + len(groups),
+        initial=done_before + len(groups) - sum(isinstance(t, _RobustTask) for t in pending),
         disable=not progress,
         desc="sweep",
-        unit="job",
+        unit="task",
         dynamic_ncols=True,
     )
     try:
@@ -780,7 +1007,7 @@ def run_sweep(
             with _connect(client, n_local) as dask_client:
                 summary.workers = sum(dask_client.nthreads().values())
                 _run_tasks(
-                    dask_client, pending, rows, status, bar, retries, on_progress=write_now_and_then
+                    dask_client, pending, record, bar, retries, on_progress=write_now_and_then
                 )
     except KeyboardInterrupt:
         bar.close()
@@ -790,30 +1017,74 @@ def run_sweep(
         bar.close()
     finish()
     if report:
-        summary.index_html = sweep_report.write_report(summary.rows, out)
+        summary.index_html = sweep_report.write_report(
+            summary.rows,
+            out,
+            robust=_load_robust(out, summary.robust_rows) if robust else None,
+        )
     return summary
+
+
+def _left_out(group: _RobustTask, unprepared: Sequence[Job]) -> list[str]:
+    """Jobs that failed before running but carry the group's cell, robot, role and workspace."""
+    names = []
+    for job in unprepared:
+        labels = _labels_row(job)
+        same = all(labels[k] == group.labels[k] for k in ("cell", "robot", "role", "workspace"))
+        if same:
+            names.append(job.name)
+    return names
+
+
+def _load_robust(
+    out_dir: Path, robust_rows: Sequence[dict[str, Any]]
+) -> "list[sweep_report.RobustGroup]":
+    """Each group's row with its result read back (None where it has none or it is damaged)."""
+    from drake_collab.multi_take_result import MultiTakeResult
+    from drake_collab.sweep_report import DONE, RobustGroup
+
+    groups = []
+    for row in robust_rows:
+        result = None
+        if row.get("status") in DONE:
+            try:
+                result = MultiTakeResult.load(out_dir / _ROBUST_DIR / str(row["group"]))
+            except DrakeCollabError as err:
+                row["notes"] = "; ".join(
+                    n for n in (row.get("notes"), f"result unreadable: {_one_line(err)}") if n
+                )
+        groups.append(RobustGroup(row=row, result=result))
+    return groups
 
 
 def _run_tasks(
     client: "Client",
-    tasks: Sequence[_Task],
-    rows: dict[str, dict[str, Any]],
-    status: dict[str, str],
+    tasks: Sequence["_Task | _RobustTask"],
+    record: Callable[["_Task | _RobustTask", dict[str, Any]], None],
     bar: Any,
     retries: int,
     *,
     on_progress: Any,
 ) -> None:
-    """Submit ``tasks`` and record each outcome in ``rows``/``status`` as it arrives."""
+    """Submit ``tasks`` and ``record(task, row)`` each outcome as it arrives."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
     token = uuid.uuid4().hex[:8]
-    by_key: dict[str, tuple[_Task, int]] = {}
+    by_key: dict[str, tuple[_Task | _RobustTask, int]] = {}
+    failed = [0]
 
-    def submit(task: _Task, attempt: int) -> Any:
-        key = f"drake_collab-sweep-{task.name}-{token}-{attempt}"
-        future = client.submit(_run_task, task, key=key, pure=False, retries=retries)
+    def submit(task: "_Task | _RobustTask", attempt: int) -> Any:
+        if isinstance(task, _RobustTask):
+            # A group solves every take at each step: it goes first, so it does not
+            # start last and finish long after the single takes.
+            key = f"drake_collab-sweep-robust-{task.name}-{token}-{attempt}"
+            future = client.submit(
+                _run_robust_task, task, key=key, pure=False, retries=retries, priority=1
+            )
+        else:
+            key = f"drake_collab-sweep-{task.name}-{token}-{attempt}"
+            future = client.submit(_run_task, task, key=key, pure=False, retries=retries)
         by_key[key] = (task, attempt)
         return future
 
@@ -841,20 +1112,24 @@ def _run_tasks(
             else:
                 outcome = future.result()
             future.release()
-            rows[task.name] = outcome["row"]
-            status[task.name] = outcome["row"]["status"]
+            record(task, outcome["row"])
             bar.update(1)
-            failed = sum(1 for s in status.values() if s == "failed")
-            if failed:
-                bar.set_postfix(failed=failed)
+            if outcome["row"]["status"] == "failed":
+                failed[0] += 1
+                bar.set_postfix(failed=failed[0])
             on_progress()
     except BaseException:
         client.cancel([f for f in futures if not f.done()] + list(queue.futures))
         raise
 
 
-def _failure(task: _Task, message: str) -> dict[str, Any]:
-    return {"row": {**task.labels, "name": task.name, "status": "failed", "error": message}}
+def _failure(task: "_Task | _RobustTask", message: str) -> dict[str, Any]:
+    row: dict[str, Any] = {**task.labels, "status": "failed", "error": message}
+    if isinstance(task, _RobustTask):
+        row.update(takes=len(task.takes), members=";".join(t.name for t in task.takes))
+    else:
+        row["name"] = task.name
+    return {"row": row}
 
 
 def _one_line(err: BaseException) -> str:
@@ -900,7 +1175,7 @@ def _robot_for(scenario: "Scenario") -> "Robot":
     return _cached(_ROBOTS, key, build)
 
 
-def _workspace_for(task: _Task, seed: int) -> "HumanWorkspaceModel":
+def _workspace_for(task: "_Task | _RobustTask", seed: int) -> "HumanWorkspaceModel":
     from drake_collab.io import load_points
     from drake_collab.workspace_model import HumanWorkspaceModel
 
@@ -912,7 +1187,7 @@ def _workspace_for(task: _Task, seed: int) -> "HumanWorkspaceModel":
     return _cached(_MODELS, (task.workspace_sha, seed), build)
 
 
-def _demo_for(task: _Task) -> "CollaborativeDemo":
+def _demo_for(task: "_Task | _Take") -> "CollaborativeDemo":
     from drake_collab.demo import CollaborativeDemo
     from drake_collab.io import load_demo
 
@@ -1038,6 +1313,93 @@ def _run_task(task: _Task) -> dict[str, Any]:
         return {"row": row}
 
 
+def _robust_row(result: "MultiTakeResult", task: _RobustTask, notes: list[str]) -> dict[str, Any]:
+    """The group's own numbers (the per-take comparison is added on the client)."""
+    import numpy as np
+
+    theta = result.theta
+    row: dict[str, Any] = {
+        **task.labels,
+        "takes": len(task.takes),
+        "members": ";".join(take.name for take in task.takes),
+        "status": "computed",
+        "x_m": float(theta.x),
+        "y_m": float(theta.y),
+        "yaw_rad": float(theta.yaw),
+        "robust_cost_total": float(result.cost.total),
+        "take_costs": [float(c) for c in result.take_costs],
+        "all_reached": bool(result.all_reached),
+        "frames_reached": int(sum(int(np.sum(t.reachable)) for t in result.takes)),
+        "frames": int(sum(len(t.reachable) for t in result.takes)),
+        "max_position_error_m": float(max(np.max(t.position_error) for t in result.takes)),
+    }
+    margins = [_measure(take, "joint_margin") for take in result.takes]
+    numbers = [m for m in margins if isinstance(m, float)]
+    row["min_joint_margin"] = min(numbers) if numbers else ""
+    row["notes"] = "; ".join(dict.fromkeys(notes))
+    return row
+
+
+def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
+    """One placement for every take of a group, on a worker; never raises for its own errors."""
+    started = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    stage = "preparing"
+    try:
+        row = _finished_robust_row(task)
+        if row is not None:
+            return {"row": {**row, "status": "computed", "worker": worker}}
+        from threadpoolctl import threadpool_limits
+
+        from drake_collab.config import Scenario
+        from drake_collab.optimizer import optimize_placement
+
+        with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            scenario = Scenario.from_yaml(task.scenario_yaml, source=f"robust group {task.name}")
+            robot = _robot_for(scenario)
+            demos = []
+            for take in task.takes:
+                stage = f"take {take.name}"
+                demos.append(_demo_for(take))
+            stage = "workspace"
+            model = _workspace_for(task, scenario.seed)
+            stage = "placement"
+            result = optimize_placement(
+                workspace_model=model,
+                robot=robot,
+                demos=demos,
+                scenario=scenario,
+                progress=False,
+                workers=1,
+            )
+            notes = [" ".join(str(w.message).split()) for w in caught]
+            row = _robust_row(result, task, notes)
+            row["worker"] = worker
+            row["wall_time_s"] = time.perf_counter() - started
+            record = {
+                "format": _FORMAT,
+                "kind": "robust",
+                "group": task.name,
+                "inputs_hash": task.inputs_hash,
+                "takes": [take.name for take in task.takes],
+                "row": {k: v for k, v in row.items() if k != "worker"},
+            }
+            for take_result in result.takes:
+                take_result.metadata = {**take_result.metadata, "sweep": record}
+            stage = "saving"
+            result.save(task.result_path, overwrite=True)
+        return {"row": row}
+    except Exception as err:  # noqa: BLE001 - every group error is reported, the sweep goes on
+        where = f" ({stage})" if stage not in ("placement", "saving") else ""
+        row = {**task.labels, "takes": len(task.takes), "status": "failed", "worker": worker}
+        row["members"] = ";".join(take.name for take in task.takes)
+        row["wall_time_s"] = time.perf_counter() - started
+        row["error"] = f"{type(err).__name__}{where}: {_one_line(err)}"
+        row["traceback"] = traceback.format_exc(limit=8)
+        return {"row": row}
+
+
 # --------------------------------------------------------------------------- the YAML
 @dataclass
 class SweepCell:
@@ -1085,11 +1447,13 @@ class SweepConfig:
         scenario: scenario.yaml         # settings of every placement (null: defaults)
         human_body: Receiver            # for Motive / C3D takes
         robot_body: Giver
+        robust: true                    # also one θ per cell for all its takes
         jobs:                           # more jobs, one by one
           - {name: special, demo: takes/odd.csv, workspace: cells/left_points.csv,
              cell: table_left, robot: lwr4, role: swapped}
 
-    Product jobs are named ``<demo stem>__<cell>__<robot>__<role>``.
+    Product jobs are named ``<demo stem>__<cell>__<robot>__<role>``; ``robust``
+    is ``run_sweep(robust=...)`` (the command line's ``--robust`` also sets it).
     """
 
     demos: list[str] = field(default_factory=list)
@@ -1101,6 +1465,7 @@ class SweepConfig:
     human_body: str | None = None
     robot_body: str | None = None
     max_gap: float = 0.1
+    robust: bool = False
     jobs: list[SweepJob] = field(default_factory=list)
 
     def validate(self) -> "SweepConfig":
@@ -1234,16 +1599,22 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     where.add_argument(
         "--workers", type=int, metavar="N", help="local worker processes (default: the cores)"
     )
+    parser.add_argument(
+        "--robust",
+        action="store_true",
+        help="also one placement per cell, robot and role for all its takes (robust.csv)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
-    """Run ``drake-collab sweep``: 0 every job has a result, 1 some failed, 130 interrupted."""
+    """Run ``drake-collab sweep``: 0 all has a result, 1 a job or group failed, 130 interrupted."""
     if args.workers is not None and args.workers < 1:
         raise InvalidInputError(f"--workers must be >= 1, got {args.workers}")
     config_path = Path(args.config)
-    jobs = load_sweep(config_path).to_jobs(config_path.parent)
+    config = load_sweep(config_path)
+    jobs = config.to_jobs(config_path.parent)
     try:
         summary = run_sweep(
             jobs,
@@ -1251,13 +1622,14 @@ def run_sweep_command(args: argparse.Namespace) -> int:
             client=args.scheduler,
             n_workers=args.workers,
             progress=not args.quiet,
+            robust=bool(getattr(args, "robust", False) or config.robust),
         )
     except SweepInterrupted as stop:
         print(f"\n{stop}", file=sys.stderr)
         print(f"  summary of what finished -> {stop.summary.summary_csv}", file=sys.stderr)
         return 130
     print(summary)
-    return 0 if not summary.failed else 1
+    return 0 if not summary.failed and not summary.robust_failed else 1
 
 
 def _main(argv: list[str] | None = None) -> int:

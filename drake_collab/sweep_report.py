@@ -26,19 +26,28 @@ import math
 import os
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drake_collab._files import atomic_write
 
+if TYPE_CHECKING:
+    from drake_collab.multi_take_result import MultiTakeResult
+
 __all__ = [
     "COLUMNS",
+    "ROBUST_COLUMNS",
+    "RobustGroup",
     "best_cell_per_demo",
     "best_robot_per_cell",
+    "compare_with_takes",
+    "robust_section",
     "theta_spread",
     "write_report",
+    "write_robust_csv",
     "write_summary_csv",
 ]
 
@@ -77,7 +86,57 @@ COLUMNS = (
 )
 """The columns of ``summary.csv``; ``status`` is computed, skipped, failed or not run."""
 
+ROBUST_COLUMNS = (
+    "group",
+    "cell",
+    "robot",
+    "role",
+    "workspace",
+    "takes",
+    "members",
+    "status",
+    "x_m",
+    "y_m",
+    "yaw_rad",
+    "robust_cost_total",
+    "per_take_cost_total",
+    "price",
+    "all_reached",
+    "frames_reached",
+    "frames",
+    "max_position_error_m",
+    "min_joint_margin",
+    "max_distance_m",
+    "max_turn_rad",
+    "wall_time_s",
+    "worker",
+    "error",
+    "notes",
+)
+"""The columns of ``robust.csv``, one row per group of takes (see :func:`compare_with_takes`).
+
+``members``: the takes' job names, ``;``-separated, in the order of the
+result's ``take_NNN.npz``; ``robust_cost_total``: Σ_k φ_k(θ) at the group's one
+θ; ``per_take_cost_total``: Σ_k φ_k(θ*_k) at each take's own optimum (nan when
+a take has none); ``price`` = the difference; ``min_joint_margin`` [rad] over
+every frame of every take at θ; ``max_distance_m`` / ``max_turn_rad``: the
+farthest take's θ* from θ, in the plane and in yaw.
+"""
+
 DONE = ("computed", "skipped")
+
+
+@dataclass(frozen=True)
+class RobustGroup:
+    """One group of a sweep's robust placement: its ``robust.csv`` row and its result.
+
+    ``result`` is None where the group failed, did not run, or its folder
+    could not be read.
+    """
+
+    row: Mapping[str, Any]
+    result: MultiTakeResult | None = None
+
 
 # A layout serves every take when the takes' θ* lie within these of their mean.
 DEFAULT_TOLERANCE = (0.05, math.radians(5.0))
@@ -103,6 +162,64 @@ def write_summary_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike
                 writer.writerow([_cell_text(row.get(column)) for column in COLUMNS])
 
     return atomic_write(path, write, overwrite=True)
+
+
+def _robust_cell_text(value: object) -> str:
+    # A number that cannot be computed (a take without its own optimum) reads "nan",
+    # not empty as if the column did not apply.
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return "" if value is None else str(value)
+
+
+def write_robust_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Write the robust groups' rows as CSV with :data:`ROBUST_COLUMNS`, atomically."""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(ROBUST_COLUMNS)
+            for row in rows:
+                writer.writerow([_robust_cell_text(row.get(column)) for column in ROBUST_COLUMNS])
+
+    return atomic_write(path, write, overwrite=True)
+
+
+def compare_with_takes(
+    robust_row: Mapping[str, Any], take_rows: Sequence[Mapping[str, Any]]
+) -> dict[str, Any]:
+    """``robust_row`` completed with the comparison against its takes' own optima.
+
+    Args:
+        robust_row: the group's row: its θ (``x_m``, ``y_m`` [m], ``yaw_rad``
+            [rad]) and ``robust_cost_total`` (absent where the group failed).
+        take_rows: the ``summary.csv`` rows of its takes, in order.
+
+    Adds ``per_take_cost_total`` (Σ φ*, nan unless every take has a result),
+    ``price`` (robust − Σ φ*, nan where either is missing), ``max_distance_m``
+    [m] and ``max_turn_rad`` [rad] (the farthest θ* among the takes that have
+    one; nan where none or no robust θ).
+    """
+    nan = float("nan")
+    row = dict(robust_row)
+    done = _done(take_rows)
+    per_take = sum(float(r["cost_total"]) for r in done) if len(done) == len(take_rows) else nan
+    robust = row.get("robust_cost_total")
+    row["per_take_cost_total"] = per_take
+    row["price"] = float(robust) - per_take if isinstance(robust, int | float) else nan
+    if done and all(_number(row.get(k)) for k in ("x_m", "y_m", "yaw_rad")):
+        x, y, yaw = float(row["x_m"]), float(row["y_m"]), float(row["yaw_rad"])
+        row["max_distance_m"] = max(
+            math.hypot(float(r["x_m"]) - x, float(r["y_m"]) - y) for r in done
+        )
+        row["max_turn_rad"] = max(
+            abs(math.remainder(float(r["yaw_rad"]) - yaw, math.tau)) for r in done
+        )
+    else:
+        row["max_distance_m"] = row["max_turn_rad"] = nan
+    return row
 
 
 # --------------------------------------------------------------------------- analysis
@@ -383,51 +500,53 @@ def _degrees(records: list[dict[str, Any]], keys: Sequence[str]) -> list[dict[st
 
 
 def robust_section(
-    rows: Sequence[Mapping[str, Any]], robust: Mapping[tuple[str, str, str], Any] | None
+    rows: Sequence[Mapping[str, Any]],
+    robust: Sequence[RobustGroup] | None,
+    *,
+    plot_dir: str | os.PathLike[str] | None = None,
+    plot_limit: int = 24,
 ) -> str:
-    """HTML comparing a robust placement per (cell, robot, role) with the per-take optima.
+    """HTML comparing each group's one placement for every take with the takes' own optima.
 
-    HOOK (issue 14, "Robust placement across takes"): ``robust`` maps
-    (cell, robot, role) to the result of ``optimize_placement(demos=[...])``
-    over that group's takes (anything with ``theta`` (x, y, yaw) and
-    ``cost.total``, the cost summed over takes). Compared here: the robust
-    total against Σ of the per-take optimal totals (its lower bound: the price
-    of one layout for every take), and how far the robust θ is from each
-    take's θ*. None: the section says it was not computed.
+    ``robust``: the sweep's groups (:class:`RobustGroup`, rows completed by
+    :func:`compare_with_takes`); None: not requested. ``rows``: the sweep's
+    per-take rows (the takes' own θ* and φ*). With ``plot_dir``, one PNG per
+    group (the first ``plot_limit``) is written there: each take's φ at the
+    robust θ beside its own φ*, and the takes' θ* around the robust θ.
     """
     title = "<h2>Robust placement across takes</h2>"
+    if robust is None:
+        return title + (
+            "<p><em>Not requested for this sweep (<code>run_sweep(..., robust=True)</code>, "
+            "<code>robust: true</code> in the sweep file or <code>--robust</code> compute one "
+            "θ per cell for every take).</em></p>"
+        )
     if not robust:
-        return (
-            title + "<!-- HOOK: robust placement across takes (optimize_placement(demos=[...])) -->"
-            "<p><em>Not computed in this sweep: one θ for every take of a cell (the cost "
-            "summed over takes) would be compared here with the per-take optima above.</em></p>"
+        return title + (
+            "<p><em>Requested, but no two takes share cell, robot, role, workspace and "
+            "scenario.</em></p>"
         )
-    done = _done(rows)
+    by_name = {str(r.get("name")): r for r in rows}
+    parts = [
+        title,
+        "<p>For each group of takes that share cell, robot, role, workspace and scenario: one "
+        "θ for all of them (the cost summed over the takes, "
+        "<code>optimize_placement(demos=[...])</code>) against the sum of the takes' own "
+        "optima φ*(θ*). The price of one layout is the difference; it is ≥ 0 when every "
+        "take's own search found its global optimum (a negative price: the robust θ serves "
+        "some take better than its own search did). Every group: "
+        "<a href='robust.csv'>robust.csv</a>; results in <code>robust/&lt;group&gt;/</code>.</p>",
+    ]
     records = []
-    for (cell, robot, role), result in sorted(robust.items()):
-        members = [r for r in done if (r["cell"], r["robot"], r["role"]) == (cell, robot, role)]
-        theta = result.theta
-        x, y, yaw = float(theta.x), float(theta.y), float(theta.yaw)
-        per_take = sum(float(r["cost_total"]) for r in members)
-        distance = max(
-            (math.hypot(float(r["x_m"]) - x, float(r["y_m"]) - y) for r in members),
-            default=float("nan"),
-        )
-        records.append(
-            {
-                "cell": cell,
-                "robot": robot,
-                "role": role,
-                "takes": len(members),
-                "x_m": x,
-                "y_m": y,
-                "yaw_deg": math.degrees(yaw),
-                "robust_cost": float(result.cost.total),
-                "per_take_cost": per_take,
-                "price": float(result.cost.total) - per_take,
-                "max_distance_m": distance,
-            }
-        )
+    for group in robust:
+        record = dict(group.row)
+        if _number(record.get("yaw_rad")):
+            record["yaw_deg"] = math.degrees(float(record["yaw_rad"]))
+        if _number(record.get("min_joint_margin")):
+            record["min_joint_margin_deg"] = math.degrees(float(record["min_joint_margin"]))
+        if _number(record.get("max_turn_rad")):
+            record["max_turn_deg"] = math.degrees(float(record["max_turn_rad"]))
+        records.append(record)
     columns = [
         ("cell", "cell"),
         ("robot", "robot"),
@@ -436,12 +555,169 @@ def robust_section(
         ("x_m", "robust x [m]"),
         ("y_m", "y [m]"),
         ("yaw_deg", "yaw [°]"),
-        ("robust_cost", "robust Σφ"),
-        ("per_take_cost", "Σ per-take φ*"),
+        ("robust_cost_total", "robust Σφ"),
+        ("per_take_cost_total", "Σ per-take φ*"),
         ("price", "price of one layout"),
         ("max_distance_m", "max distance to a take's θ* [m]"),
+        ("max_turn_deg", "max turn [°]"),
+        ("all_reached", "every frame reached"),
+        ("min_joint_margin_deg", "min joint margin [°]"),
+        ("status", "status"),
+        ("group", "group"),
+        ("error", "error"),
     ]
-    return title + _table(records, columns)
+    parts.append(_table(records, columns))
+    plotted = 0
+    for group in robust:
+        result = group.row.get("status") in DONE and group.result
+        if not result:
+            continue
+        name = str(group.row["group"])
+        members = [by_name.get(m, {}) for m in _members(group.row)]
+        parts.append(f"<h3>{html.escape(name)}</h3>")
+        parts.append(_table(_take_records(group, members), _TAKE_COLUMNS))
+        if plot_dir is not None and plotted < plot_limit:
+            png = _plot_robust_group(group, members, Path(plot_dir) / f"robust_{name}.png")
+            parts.append(f"<img src='{png.name}' alt='robust placement of {html.escape(name)}'>")
+            plotted += 1
+    if plot_dir is not None and plotted == plot_limit and len(robust) > plot_limit:
+        parts.append(f"<p>Plots of the first {plot_limit} groups only.</p>")
+    return "\n".join(parts)
+
+
+_TAKE_COLUMNS = [
+    ("job", "take (job)"),
+    ("demo", "demonstration"),
+    ("robust_cost", "φ at the robust θ"),
+    ("own_cost", "φ* at its own θ*"),
+    ("difference", "difference"),
+    ("reached", "frames reached at the robust θ"),
+    ("min_joint_margin_deg", "min joint margin [°]"),
+    ("distance_m", "distance of its θ* [m]"),
+]
+
+
+def _members(row: Mapping[str, Any]) -> list[str]:
+    return [m for m in str(row.get("members", "")).split(";") if m]
+
+
+def _take_records(group: RobustGroup, members: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One record per take of a group: its φ at the robust θ and at its own θ*."""
+    assert group.result is not None
+    result = group.result
+    theta = result.theta
+    records = []
+    for job, demo, take, own in zip(
+        _members(group.row), result.names, result.takes, members, strict=True
+    ):
+        own_cost = float(own["cost_total"]) if _done([own]) else float("nan")
+        margin = float(np.min(take.joint_margin)) if take.joint_margin.size else float("nan")
+        distance = (
+            math.hypot(float(own["x_m"]) - theta.x, float(own["y_m"]) - theta.y)
+            if _done([own])
+            else float("nan")
+        )
+        records.append(
+            {
+                "job": job,
+                "demo": demo,
+                "robust_cost": float(take.cost.total),
+                "own_cost": own_cost,
+                "difference": float(take.cost.total) - own_cost,
+                "reached": f"{int(np.sum(take.reachable))}/{len(take.reachable)}",
+                "min_joint_margin_deg": math.degrees(margin),
+                "distance_m": distance,
+            }
+        )
+    return records
+
+
+def _plot_robust_group(
+    group: RobustGroup, members: Sequence[Mapping[str, Any]], path: Path
+) -> Path:
+    """Bars: each take's φ at the robust θ and its own φ*; the plane: θ*s around the robust θ."""
+    from matplotlib.figure import Figure
+
+    assert group.result is not None
+    result = group.result
+    jobs = _members(group.row)
+    robust_costs = np.array([float(t.cost.total) for t in result.takes])
+    own = [m if _done([m]) else None for m in members]
+    own_costs = np.array([float("nan") if m is None else float(m["cost_total"]) for m in own])
+    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
+    bars = fig.add_subplot(1, 2, 1)
+    index = np.arange(len(jobs))
+    bars.bar(index - 0.2, robust_costs, width=0.4, color="tab:blue", label="φ at the robust θ")
+    bars.bar(index + 0.2, own_costs, width=0.4, color="tab:gray", label="φ* at its own θ*")
+    bars.set_xticks(index, jobs, rotation=30, ha="right", fontsize=7)
+    bars.axhline(0.0, color="k", linewidth=0.6)
+    # The takes' own optima can be orders of magnitude below a poor common θ.
+    sizes = np.abs(np.concatenate([robust_costs, own_costs]))
+    sizes = sizes[np.isfinite(sizes)]
+    if sizes.size and sizes.max() > 100.0 * max(float(sizes.min()), 1.0):
+        bars.set_yscale("symlog", linthresh=1.0)
+        bars.set_ylabel("cost φ of the take (symlog)")
+    else:
+        bars.set_ylabel("cost φ of the take")
+    bars.set_title("each take: one layout vs its own optimum", fontsize=9)
+    bars.grid(True, axis="y", alpha=0.3)
+    bars.legend(fontsize=7)
+
+    plane = fig.add_subplot(1, 2, 2)
+    arrow = 0.1
+    theta = result.theta
+    xs: list[float] = [0.0, theta.x, theta.x + arrow * math.cos(theta.yaw)]
+    ys: list[float] = [0.0, theta.y, theta.y + arrow * math.sin(theta.yaw)]
+    for job, member in zip(jobs, own, strict=True):
+        if member is None:
+            continue
+        x, y, yaw = float(member["x_m"]), float(member["y_m"]), float(member["yaw_rad"])
+        plane.quiver(
+            x,
+            y,
+            arrow * math.cos(yaw),
+            arrow * math.sin(yaw),
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.004,
+            color="0.5",
+        )
+        plane.plot([theta.x, x], [theta.y, y], color="0.8", linewidth=0.8, zorder=0)
+        plane.scatter([x], [y], s=22, color="tab:gray")
+        plane.annotate(job, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        xs += [x, x + arrow * math.cos(yaw)]
+        ys += [y, y + arrow * math.sin(yaw)]
+    plane.quiver(
+        theta.x,
+        theta.y,
+        arrow * math.cos(theta.yaw),
+        arrow * math.sin(theta.yaw),
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        width=0.006,
+        color="tab:blue",
+    )
+    plane.scatter([theta.x], [theta.y], s=110, marker="*", color="tab:blue", label="robust θ")
+    plane.scatter([], [], s=22, color="tab:gray", label="each take's θ*")
+    plane.plot([0], [0], marker="s", color="tab:orange", linestyle="none", label="robot base")
+    half = 0.55 * max(float(np.ptp(xs)), float(np.ptp(ys)), 0.2)
+    cx, cy = 0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys))
+    plane.set_xlim(cx - half, cx + half)
+    plane.set_ylim(cy - half, cy + half)
+    plane.set_aspect("equal")
+    plane.set_xlabel("x [m]")
+    plane.set_ylabel("y [m]")
+    plane.set_title("θ: position (dots) and yaw (arrows)", fontsize=9)
+    plane.grid(True, alpha=0.3)
+    plane.legend(fontsize=7, loc="best")
+    labels = [group.row.get(k) for k in ("cell", "robot", "role")]
+    fig.suptitle(
+        " / ".join(str(p) for p in labels if p)
+        + f": one θ for {len(jobs)} takes (price {_format(group.row.get('price'))})"
+    )
+    return _save_figure(fig, path)
 
 
 _STYLE = """
@@ -459,13 +735,13 @@ def write_report(
     rows: Sequence[Mapping[str, Any]],
     out_dir: str | os.PathLike[str],
     *,
-    robust: Mapping[tuple[str, str, str], Any] | None = None,
+    robust: Sequence[RobustGroup] | None = None,
     tolerance: tuple[float, float] = DEFAULT_TOLERANCE,
 ) -> Path:
     """Write ``out_dir/index.html`` and its PNG plots from the sweep's rows; return the page.
 
-    ``robust``: see :func:`robust_section`; ``tolerance``: see :func:`theta_spread`
-    (distance [m], angle [rad]).
+    ``robust``: the robust groups, see :func:`robust_section` (None: not
+    requested); ``tolerance``: see :func:`theta_spread` (distance [m], angle [rad]).
     """
     out = Path(out_dir)
     counts: dict[str, int] = defaultdict(int)
@@ -564,7 +840,7 @@ def write_report(
     if costs_png is not None:
         parts.append("<h2>Cost by cell and robot</h2>")
         parts.append(f"<img src='{costs_png.name}' alt='cost by cell'>")
-    parts.append(robust_section(rows, robust))
+    parts.append(robust_section(rows, robust, plot_dir=out))
     parts.append("<h2>All jobs</h2>")
     parts.append(
         _table(

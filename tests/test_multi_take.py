@@ -304,3 +304,41 @@ def test_the_paper_method_places_several_takes_too(iiwa, takes, model):
     assert result.takes[0].method == "paper" and len(result) == 2
     # Central differences: 6 evaluations of Φ per gradient, each solving 5 + 5 frames.
     assert result.frame_solves == result.evaluations * 10
+
+
+def test_given_starts_are_finished_and_the_shared_placement_is_no_worse_than_any_take_s_own(
+    iiwa, takes, model
+):
+    options = dict(weights=WEIGHTS, seed=1, **FAST)
+    own = [optimize_placement(take, model, iiwa, **options) for take in takes]
+    seeded = optimize_placement(
+        workspace_model=model, robot=iiwa, demos=takes, starts=[r.theta for r in own], **options
+    )
+    assert seeded.scenario.starts == [r.theta.to_array().tolist() for r in own]
+    assert len(seeded.history) == 2 + len(own)
+    for k in range(2, 2 + len(own)):
+        # Started where that take's own search ended, and finished on every frame.
+        np.testing.assert_allclose(seeded.history[k].thetas[0], own[k - 2].theta.to_array())
+        assert "refined on all frames" in seeded.history[k].stop_reason
+    summed = SummedCost([PlacementCost(iiwa, take, model, weights=WEIGHTS) for take in takes])
+    shared = summed.evaluate(seeded.theta, backend="batch").total
+    for r in own:
+        assert shared <= summed.evaluate(r.theta, backend="batch").total * (1 + 1e-9) + 1e-9
+
+
+def test_starts_outside_the_bounds_or_malformed_are_refused(iiwa, takes, model):
+    from drake_collab import PlacementBounds
+
+    bounds = PlacementBounds(x=(-1.0, 1.0), y=(-1.0, 1.0), yaw=(-np.pi, np.pi))
+    with pytest.raises(InvalidInputError, match=r"starts\[1\] = \[2.0, 0.0, 0.0\] is outside"):
+        optimize_placement(
+            takes[0], model, iiwa, bounds=bounds, starts=[(0, 0, 0), (2.0, 0.0, 0.0)], **FAST
+        )
+    with pytest.raises(InvalidInputError, match=r"starts\[0\] must be a Placement or 3"):
+        optimize_placement(takes[0], model, iiwa, starts=[(0.0, 1.0)], **FAST)
+    # A free yaw is wrapped, not refused.
+    result = optimize_placement(
+        takes[0], model, iiwa, bounds=bounds, starts=np.array([[0.3, -0.2, 0.8 + 2 * np.pi]]),
+        restarts=1, max_iterations=2, progress=False,
+    )  # fmt: skip
+    assert result.history[1].thetas[0][2] == pytest.approx(0.8)

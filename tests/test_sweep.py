@@ -38,7 +38,9 @@ from drake_collab.sweep import (  # noqa: E402
 )
 from drake_collab.sweep_report import (  # noqa: E402
     COLUMNS,
+    RobustGroup,
     best_cell_per_demo,
+    compare_with_takes,
     theta_spread,
     write_report,
 )
@@ -453,11 +455,25 @@ def test_the_robust_placement_hook_compares_one_layout_with_the_per_take_optima(
     jobs, out, summary = swept
     group = [r for r in summary.rows if (r["cell"], r["role"]) == ("table_left", "recorded")]
     assert len(group) == 2
-    # Any result with θ and a total cost fits the hook; one take's own optimum stands in.
+    # Any θ and total cost fit the table; one take's own optimum stands in.
     stand_in = PlacementResult.load(out / f"{group[0]['name']}.npz")
-    page = write_report(
-        summary.rows, tmp_path, robust={("table_left", "iiwa14", "recorded"): stand_in}
-    ).read_text(encoding="utf-8")
+    labels = {"group": "g", "cell": "table_left", "robot": "iiwa14", "role": "recorded"}
+    row = compare_with_takes(
+        {
+            **labels,
+            "takes": 2,
+            "members": ";".join(r["name"] for r in group),
+            "status": "computed",
+            "x_m": stand_in.theta.x,
+            "y_m": stand_in.theta.y,
+            "yaw_rad": stand_in.theta.yaw,
+            "robust_cost_total": stand_in.cost.total,
+        },
+        group,
+    )
+    page = write_report(summary.rows, tmp_path, robust=[RobustGroup(row=row)]).read_text(
+        encoding="utf-8"
+    )
     section = page.split("<h2>Robust placement across takes</h2>")[1].split("<h2>")[0]
     cells = re.findall(r"<td>([^<]*)</td>", section)
     per_take = sum(r["cost_total"] for r in group)

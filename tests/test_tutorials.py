@@ -40,6 +40,10 @@ EXPECTED = {
           for stem, ext in (("roles", "txt"), ("result", "npz"), ("workspace_model", "json"))),
         "report_table_left/index.html", "report_table_right/index.html",
     ],
+    "06_several_takes": [
+        "summary.txt", "placements.png", "shared/take_000.npz", "shared/take_001.npz",
+        "shared/take_002.npz",
+    ],
 }  # fmt: skip
 # Tutorials that need ../shared/realdata.
 NEEDS_REALDATA = {"05_real_handover"}
