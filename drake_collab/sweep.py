@@ -88,8 +88,8 @@ import traceback
 import uuid
 import warnings
 from collections import OrderedDict
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import KW_ONLY, dataclass, field
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import KW_ONLY, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -648,6 +648,34 @@ def _robust_groups(tasks: Sequence[_Task], out_dir: Path) -> list[_RobustTask]:
     return out
 
 
+def _seeded(group: _RobustTask, rows: Mapping[str, Mapping[str, Any]]) -> _RobustTask:
+    """The group started also from each take's own θ*, as its finished job found it.
+
+    One layout for every take is then at least as good, in Σφ, as the best of
+    the takes' own layouts (up to the descent's tolerance), whatever basin the
+    random restarts find. The starts enter the group's inputs hash.
+    """
+    from drake_collab.config import Scenario
+
+    starts = []
+    for take in group.takes:
+        row = rows.get(take.name, {})
+        if row.get("status") not in ("computed", "skipped"):
+            continue
+        theta = [row.get(k) for k in ("x_m", "y_m", "yaw_rad")]
+        numbers = [float(v) for v in theta if isinstance(v, int | float)]
+        if len(numbers) == 3 and all(math.isfinite(v) for v in numbers):
+            starts.append(numbers)
+    if not starts:
+        return group
+    scenario = Scenario.from_yaml(group.scenario_yaml, source=f"robust group {group.name}")
+    scenario.starts = [*scenario.starts, *starts]
+    digest = hashlib.sha256(
+        json.dumps({"inputs": group.inputs_hash, "starts": starts}).encode()
+    ).hexdigest()
+    return replace(group, scenario_yaml=scenario.to_yaml(), inputs_hash=digest)
+
+
 def _finished_robust_row(task: _RobustTask) -> dict[str, Any] | None:
     """The stored row if the group's folder holds every take with the same inputs."""
     folder = Path(task.result_path)
@@ -905,19 +933,12 @@ def run_sweep(
     robust_status: dict[str, str] = {}
     unprepared = [job for job in jobs if status.get(job.name) == "failed"]
     for group in groups:
-        row = _finished_robust_row(group)
-        if row is not None:
-            robust_rows[group.name] = {**row, "status": "skipped"}
-            robust_status[group.name] = "skipped"
-        else:
-            robust_rows[group.name] = {
-                **group.labels,
-                "takes": len(group.takes),
-                "members": ";".join(t.name for t in group.takes),
-                "status": "not run",
-            }
-            # Groups first: each solves all its takes at every step, so the longest go first.
-            pending.insert(sum(isinstance(t, _RobustTask) for t in pending), group)
+        robust_rows[group.name] = {
+            **group.labels,
+            "takes": len(group.takes),
+            "members": ";".join(t.name for t in group.takes),
+            "status": "not run",
+        }
     group_names = [group.name for group in groups]
     _remove_temporaries(out, [job.name for job in jobs], group_names)
 
@@ -992,22 +1013,49 @@ def run_sweep(
             last_write[0] = time.monotonic()
             sweep_report.write_summary_csv(ordered_rows(), csv_path)
 
+    def plan_groups() -> list[_RobustTask]:
+        """After the takes: each group seeded with its takes' θ*; a stored one is skipped."""
+        planned = []
+        for i, group in enumerate(groups):
+            groups[i] = group = _seeded(group, rows)
+            row = _finished_robust_row(group)
+            if row is not None:
+                record(group, {**row, "status": "skipped"})
+                bar.update(1)
+            else:
+                planned.append(group)
+        return planned
+
     done_before = sum(1 for s in status.values() if s in ("skipped", "failed"))
     bar = tqdm(
         total=len(jobs) + len(groups),
-        initial=done_before + len(groups) - sum(isinstance(t, _RobustTask) for t in pending),
+        initial=done_before,
         disable=not progress,
         desc="sweep",
         unit="task",
         dynamic_ncols=True,
     )
     try:
-        if pending:
-            n_local = min(n_workers or _cores(), len(pending))
-            with _connect(client, n_local) as dask_client:
-                summary.workers = sum(dask_client.nthreads().values())
+        with contextlib.ExitStack() as stack:
+            connected: list[Client] = []
+
+            def dask_client() -> "Client":
+                if not connected:
+                    n_local = min(n_workers or _cores(), len(pending) + len(groups))
+                    connected.append(stack.enter_context(_connect(client, n_local)))
+                    summary.workers = sum(connected[0].nthreads().values())
+                return connected[0]
+
+            if pending:
                 _run_tasks(
-                    dask_client, pending, record, bar, retries, on_progress=write_now_and_then
+                    dask_client(), pending, record, bar, retries, on_progress=write_now_and_then
+                )
+            # The groups start from their takes' own θ*: they run once the takes are done.
+            planned = plan_groups()
+            if planned:
+                pending.extend(planned)
+                _run_tasks(
+                    dask_client(), planned, record, bar, retries, on_progress=write_now_and_then
                 )
     except KeyboardInterrupt:
         bar.close()
