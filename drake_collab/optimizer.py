@@ -903,7 +903,11 @@ def _search(
     limits = threadpool_limits(limits=1)
     try:
         search = _Evaluator(coarse or cost, method, warm=coarse is not None)
-        runs = _restarts(search, starts, bounds, scenario.descent, max_iterations, worker_count,
+        # A start the caller gave skips the keyframe stage: it descends on every
+        # frame from where it is, so θ* is never worse than it (descent never
+        # goes up).
+        staged = starts[: len(starts) - len(given)] if coarse is not None else starts
+        runs = _restarts(search, staged, bounds, scenario.descent, max_iterations, worker_count,
                          callback, bar)  # fmt: skip
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
@@ -911,12 +915,10 @@ def _search(
             ranked = [
                 int(i) for i in np.argsort([run.final.total for run in runs])[: scenario.refine]
             ]
-            # A start the caller gave is always finished on every frame.
-            ranked += [i for i in given if i not in ranked]
-            bar.reset(total=len(ranked) * max_iterations)
+            bar.reset(total=(len(ranked) + len(given)) * max_iterations)
             fine = _restarts(
                 _Evaluator(cost, method),
-                [runs[i].history.thetas[-1] for i in ranked],
+                [runs[i].history.thetas[-1] for i in ranked] + [starts[i] for i in given],
                 bounds,
                 scenario.descent,
                 max_iterations,
@@ -924,9 +926,10 @@ def _search(
                 None,
                 bar,
             )
-            for i, run in zip(ranked, fine, strict=True):
+            for i, run in zip(ranked, fine, strict=False):
                 runs[i] = runs[i].refined_by(run)
-            candidates = list(ranked)
+            runs += fine[len(ranked) :]
+            candidates = list(ranked) + given
         else:
             candidates = list(range(len(runs)))
         best = min(candidates, key=lambda i: runs[i].final.total)

@@ -317,9 +317,10 @@ def test_given_starts_are_finished_and_the_shared_placement_is_no_worse_than_any
     assert seeded.scenario.starts == [r.theta.to_array().tolist() for r in own]
     assert len(seeded.history) == 2 + len(own)
     for k in range(2, 2 + len(own)):
-        # Started where that take's own search ended, and finished on every frame.
-        np.testing.assert_allclose(seeded.history[k].thetas[0], own[k - 2].theta.to_array())
-        assert "refined on all frames" in seeded.history[k].stop_reason
+        # Started where that take's own search ended, on every frame, never going up.
+        path = seeded.history[k]
+        np.testing.assert_allclose(path.thetas[0], own[k - 2].theta.to_array())
+        assert path.coarse_iterates == 0 and np.all(np.diff(path.costs) <= 1e-12)
     summed = SummedCost([PlacementCost(iiwa, take, model, weights=WEIGHTS) for take in takes])
     shared = summed.evaluate(seeded.theta, backend="batch").total
     for r in own:
