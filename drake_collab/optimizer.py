@@ -846,11 +846,9 @@ def _final_evaluations(cost: AnyCost, theta: Placement) -> list[CostBreakdown]:
     """:func:`final_evaluation` of every take at θ, counted as the cost's own work."""
     if isinstance(cost, PlacementCost):
         return [final_evaluation(cost, theta)]
-    before = sum(c.frame_solves for c in cost.costs)
-    finals = [final_evaluation(c, theta) for c in cost.costs]
-    cost.evaluations += 2  # as final_evaluation: the batched path, then Drake's polish
-    cost.frame_solves += sum(c.frame_solves for c in cost.costs) - before
-    return finals
+    # Two evaluations, as final_evaluation: the batched path, then Drake's polish.
+    with cost.counting(evaluations=2):
+        return [final_evaluation(c, theta) for c in cost.costs]
 
 
 def _reached(finals: list[CostBreakdown]) -> int:

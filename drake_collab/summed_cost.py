@@ -9,7 +9,8 @@ gradient is the sum of the takes' exact gradients.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -35,8 +36,8 @@ class SummedCost:
         names: each take's name for error messages (default: the demo's name,
             else ``take k``).
 
-    ``evaluations`` counts evaluations of Φ; ``frame_solves`` the IK frame
-    solves of every take.
+    ``evaluations`` counts evaluations of Φ (each of every take); ``frame_solves``
+    the IK frame solves of every take made through this summed cost.
     """
 
     def __init__(self, costs: Sequence[PlacementCost], *, names: Sequence[str] | None = None):
@@ -57,8 +58,15 @@ class SummedCost:
         # Its own count (the takes' costs may also serve another summed cost).
         self.frame_solves = 0
 
-    def _takes_solves(self) -> int:
-        return sum(c.frame_solves for c in self.costs)
+    @contextlib.contextmanager
+    def counting(self, evaluations: int = 1) -> Iterator[None]:
+        """Count the work done inside as ``evaluations`` of Φ and the takes' IK frame solves."""
+        before = sum(c.frame_solves for c in self.costs)
+        try:
+            yield
+        finally:
+            self.evaluations += evaluations
+            self.frame_solves += sum(c.frame_solves for c in self.costs) - before
 
     @property
     def num_frames(self) -> int:
@@ -77,13 +85,12 @@ class SummedCost:
     ) -> list[CostBreakdown]:
         """Each take's φ_k(θ) and its terms (see :meth:`PlacementCost.evaluate`)."""
         theta = Placement.coerce(theta)
-        before = self._takes_solves()
         parts = []
-        for cost, seed, name in zip(self.costs, self._seeds(q_init), self.names, strict=True):
-            part = cost.evaluate(theta, q_init=seed, backend=backend)
-            check_finite(part, theta.to_array(), take=name)
-            parts.append(part)
-        self.frame_solves += self._takes_solves() - before
+        with self.counting():
+            for cost, seed, name in zip(self.costs, self._seeds(q_init), self.names, strict=True):
+                part = cost.evaluate(theta, q_init=seed, backend=backend)
+                check_finite(part, theta.to_array(), take=name)
+                parts.append(part)
         return parts
 
     def evaluate(
@@ -96,7 +103,6 @@ class SummedCost:
             q_init: one IK seed per take, (n,) or (N_k, n) [rad], or None (the rest posture).
             backend: ``"drake"`` or ``"batch"``.
         """
-        self.evaluations += 1
         return sum_breakdowns(self.breakdowns(theta, q_init=q_init, backend=backend))
 
     def evaluate_with_gradient(
@@ -104,16 +110,14 @@ class SummedCost:
     ) -> tuple[CostBreakdown, np.ndarray]:
         """Φ(θ) by the batched solver and dΦ/dθ (3,) [1/m, 1/m, 1/rad], the takes' sum."""
         theta = Placement.coerce(theta)
-        self.evaluations += 1
-        before = self._takes_solves()
         parts = []
         gradient = np.zeros(3)
-        for cost, seed, name in zip(self.costs, self._seeds(q_init), self.names, strict=True):
-            part, grad = cost.evaluate_with_gradient(theta, q_init=seed)
-            check_finite(part, theta.to_array(), take=name)
-            parts.append(part)
-            gradient += grad
-        self.frame_solves += self._takes_solves() - before
+        with self.counting():
+            for cost, seed, name in zip(self.costs, self._seeds(q_init), self.names, strict=True):
+                part, grad = cost.evaluate_with_gradient(theta, q_init=seed)
+                check_finite(part, theta.to_array(), take=name)
+                parts.append(part)
+                gradient += grad
         return sum_breakdowns(parts), gradient
 
     def __call__(self, theta: Placement | npt.ArrayLike) -> float:

@@ -1316,30 +1316,53 @@ def _summary_row(
     return row
 
 
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@contextlib.contextmanager
+def _placing() -> Iterator[list[warnings.WarningMessage]]:
+    """BLAS at one thread (the batched solver's systems are 7×7), every warning recorded."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield caught
+
+
+def _notes(caught: list[warnings.WarningMessage]) -> list[str]:
+    return [" ".join(str(w.message).split()) for w in caught]
+
+
+def _failed_row(row: dict[str, Any], started: float, error: str) -> dict[str, Any]:
+    """``row`` marked failed with ``error``, the traceback being handled and the wall time."""
+    row["status"] = "failed"
+    row["wall_time_s"] = time.perf_counter() - started
+    row["error"] = error
+    row["traceback"] = traceback.format_exc(limit=8)
+    return row
+
+
 def _run_task(task: _Task) -> dict[str, Any]:
     """One job, on a worker: load, place, save atomically; never raises for the job's own errors."""
     started = time.perf_counter()
-    worker = f"{socket.gethostname()}:{os.getpid()}"
+    worker = _worker_name()
     try:
         # A result lost with a dead worker's memory is recomputed by Dask: the
         # file may already be there.
         row = _finished_row(task)
         if row is not None:
             return {"row": {**row, "status": "computed", "worker": worker}}
-        from threadpoolctl import threadpool_limits
-
         from drake_collab.config import Scenario
         from drake_collab.optimizer import optimize_placement
 
-        with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with _placing() as caught:
             scenario = Scenario.from_yaml(task.scenario_yaml, source=f"job {task.name}")
             robot = _robot_for(scenario)
             demo = _demo_for(task)
             model = _workspace_for(task, scenario.seed)
             result = optimize_placement(demo, model, robot, scenario=scenario, progress=False)
-            notes = [" ".join(str(w.message).split()) for w in caught]
-            row = _summary_row(result, task, robot, notes)
+            row = _summary_row(result, task, robot, _notes(caught))
             row["worker"] = worker
             row["wall_time_s"] = time.perf_counter() - started
             result.metadata["sweep"] = {
@@ -1354,11 +1377,8 @@ def _run_task(task: _Task) -> dict[str, Any]:
             result.save(task.result_path, overwrite=True)
         return {"row": row}
     except Exception as err:  # noqa: BLE001 - every job error is reported, the sweep goes on
-        row = {**task.labels, "name": task.name, "status": "failed", "worker": worker}
-        row["wall_time_s"] = time.perf_counter() - started
-        row["error"] = f"{type(err).__name__}: {_one_line(err)}"
-        row["traceback"] = traceback.format_exc(limit=8)
-        return {"row": row}
+        row = {**task.labels, "name": task.name, "worker": worker}
+        return {"row": _failed_row(row, started, f"{type(err).__name__}: {_one_line(err)}")}
 
 
 def _robust_row(result: "MultiTakeResult", task: _RobustTask, notes: list[str]) -> dict[str, Any]:
@@ -1391,19 +1411,16 @@ def _robust_row(result: "MultiTakeResult", task: _RobustTask, notes: list[str]) 
 def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
     """One placement for every take of a group, on a worker; never raises for its own errors."""
     started = time.perf_counter()
-    worker = f"{socket.gethostname()}:{os.getpid()}"
+    worker = _worker_name()
     stage = "preparing"
     try:
         row = _finished_robust_row(task)
         if row is not None:
             return {"row": {**row, "status": "computed", "worker": worker}}
-        from threadpoolctl import threadpool_limits
-
         from drake_collab.config import Scenario
         from drake_collab.optimizer import optimize_placement
 
-        with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with _placing() as caught:
             scenario = Scenario.from_yaml(task.scenario_yaml, source=f"robust group {task.name}")
             robot = _robot_for(scenario)
             demos = []
@@ -1421,8 +1438,7 @@ def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
                 progress=False,
                 workers=1,
             )
-            notes = [" ".join(str(w.message).split()) for w in caught]
-            row = _robust_row(result, task, notes)
+            row = _robust_row(result, task, _notes(caught))
             row["worker"] = worker
             row["wall_time_s"] = time.perf_counter() - started
             record = {
@@ -1440,12 +1456,9 @@ def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
         return {"row": row}
     except Exception as err:  # noqa: BLE001 - every group error is reported, the sweep goes on
         where = f" ({stage})" if stage not in ("placement", "saving") else ""
-        row = {**task.labels, "takes": len(task.takes), "status": "failed", "worker": worker}
+        row = {**task.labels, "takes": len(task.takes), "worker": worker}
         row["members"] = ";".join(take.name for take in task.takes)
-        row["wall_time_s"] = time.perf_counter() - started
-        row["error"] = f"{type(err).__name__}{where}: {_one_line(err)}"
-        row["traceback"] = traceback.format_exc(limit=8)
-        return {"row": row}
+        return {"row": _failed_row(row, started, f"{type(err).__name__}{where}: {_one_line(err)}")}
 
 
 # --------------------------------------------------------------------------- the YAML

@@ -25,7 +25,7 @@ import io
 import math
 import os
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -151,17 +151,25 @@ def _cell_text(value: object) -> str:
     return str(value)
 
 
-def write_summary_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> Path:
-    """Write ``rows`` as CSV with :data:`COLUMNS` (missing values empty), atomically."""
-
+def _write_csv(
+    rows: Sequence[Mapping[str, Any]],
+    path: str | os.PathLike[str],
+    columns: Sequence[str],
+    cell_text: Callable[[object], str],
+) -> Path:
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline="", encoding="utf-8") as f:
             writer = csv.writer(f)
-            writer.writerow(COLUMNS)
+            writer.writerow(columns)
             for row in rows:
-                writer.writerow([_cell_text(row.get(column)) for column in COLUMNS])
+                writer.writerow([cell_text(row.get(column)) for column in columns])
 
     return atomic_write(path, write, overwrite=True)
+
+
+def write_summary_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Write ``rows`` as CSV with :data:`COLUMNS` (missing values empty), atomically."""
+    return _write_csv(rows, path, COLUMNS, _cell_text)
 
 
 def _robust_cell_text(value: object) -> str:
@@ -176,15 +184,7 @@ def _robust_cell_text(value: object) -> str:
 
 def write_robust_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> Path:
     """Write the robust groups' rows as CSV with :data:`ROBUST_COLUMNS`, atomically."""
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f)
-            writer.writerow(ROBUST_COLUMNS)
-            for row in rows:
-                writer.writerow([_robust_cell_text(row.get(column)) for column in ROBUST_COLUMNS])
-
-    return atomic_write(path, write, overwrite=True)
+    return _write_csv(rows, path, ROBUST_COLUMNS, _robust_cell_text)
 
 
 def compare_with_takes(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -59,3 +60,20 @@ def lwr():
     from drake_collab import load_robot
 
     return load_robot("lwr4")
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A 2-worker Dask ``LocalCluster`` (processes, one thread each), one per test module."""
+    distributed = pytest.importorskip("distributed", reason="the sweep needs dask[distributed]")
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.CRITICAL,
+    )
+    dask_client = distributed.Client(cluster, set_as_default=False)
+    yield dask_client
+    dask_client.close()
+    cluster.close()

@@ -8,7 +8,6 @@ stays within about a minute.
 from __future__ import annotations
 
 import csv
-import logging
 import math
 import os
 import re
@@ -48,21 +47,6 @@ from drake_collab.workspace_model import HumanWorkspaceModel  # noqa: E402
 
 SCENARIO = Scenario(restarts=1, max_iterations=3, keyframes=None)
 CELLS = ("table_left", "table_right")
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
-    dask_client = distributed.Client(cluster, set_as_default=False)
-    yield dask_client
-    dask_client.close()
-    cluster.close()
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import csv
 import html
-import logging
 import math
 import os
 import re
@@ -42,21 +41,6 @@ from drake_collab.sweep_report import (  # noqa: E402
 SCENARIO = Scenario(restarts=1, max_iterations=3, keyframes=None)
 LEFT = "table_left__iiwa14__swapped"
 RIGHT = "table_right__iiwa14__recorded"
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
-    dask_client = distributed.Client(cluster, set_as_default=False)
-    yield dask_client
-    dask_client.close()
-    cluster.close()
 
 
 @pytest.fixture(scope="module")

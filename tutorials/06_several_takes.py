@@ -32,7 +32,6 @@ from drake_collab import (
     HumanWorkspaceModel,
     PlacementCost,
     Scenario,
-    SummedCost,
     final_evaluation,
     load_robot,
     optimize_placement,
@@ -91,14 +90,15 @@ def main(argv: list[str] | None = None) -> None:
 
     # Φ wherever we look, with the same cost the searches used (Drake's IK
     # polishing the batched path, as every result reports).
-    summed = SummedCost(
-        [PlacementCost.for_scenario(shared.scenario, demo=t, workspace_model=model, robot=robot)
-         for t in takes]
-    )  # fmt: skip
+    costs = [
+        PlacementCost.for_scenario(shared.scenario, demo=t, workspace_model=model, robot=robot)
+        for t in takes
+    ]
+    frames = sum(t.num_frames for t in takes)
 
     def at(theta) -> tuple[float, int]:
         """Φ(θ) and the frames reached over every take."""
-        finals = [final_evaluation(cost, theta) for cost in summed.costs]
+        finals = [final_evaluation(cost, theta) for cost in costs]
         return sum(f.total for f in finals), sum(int(f.ik.success.sum()) for f in finals)
 
     lines = ["take      φ_k(θ*_k)   φ_k(shared)   reached at shared   joint margin [deg]"]
@@ -116,10 +116,10 @@ def main(argv: list[str] | None = None) -> None:
     lines.append("the cell laid out for one take only: Φ over all takes, frames reached")
     for name, own in zip(shared.names, alone, strict=True):
         total, reached = at(own.theta)
-        lines.append(f"  θ*_{name}: Φ = {total:.5g}, {reached}/{summed.num_frames} frames")
+        lines.append(f"  θ*_{name}: Φ = {total:.5g}, {reached}/{frames} frames")
     lines.append(
         f"  shared θ: Φ = {shared.cost.total:.5g}, "
-        f"{sum(int(r.reachable.sum()) for r in shared)}/{summed.num_frames} frames"
+        f"{sum(int(r.reachable.sum()) for r in shared)}/{frames} frames"
     )
     spread = max(np.hypot(r.theta.x - shared.theta.x, r.theta.y - shared.theta.y) for r in alone)
     lines.append(
