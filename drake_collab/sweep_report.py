@@ -368,6 +368,30 @@ def _save_figure(fig: Any, path: Path) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_bytes(data), overwrite=True)
 
 
+def _yaw_arrows(
+    ax: Any,
+    x: float | np.ndarray,
+    y: float | np.ndarray,
+    yaw: float | np.ndarray,
+    *,
+    length: float,
+    width: float,
+    color: str,
+) -> None:
+    """Arrows of ``length`` [m] from (x, y) [m] along yaw [rad], drawn to the plot's scale."""
+    ax.quiver(
+        x,
+        y,
+        length * np.cos(yaw),
+        length * np.sin(yaw),
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        width=width,
+        color=color,
+    )
+
+
 def _plot_theta_spread(
     rows: Sequence[Mapping[str, Any]], path: Path, limit: int = 12
 ) -> Path | None:
@@ -390,17 +414,7 @@ def _plot_theta_spread(
         yaw = np.array([float(r["yaw_rad"]) for r in members])
         reached = np.array([_all_reached(r) for r in members])
         arrow = 0.1
-        ax.quiver(
-            x,
-            y,
-            arrow * np.cos(yaw),
-            arrow * np.sin(yaw),
-            angles="xy",
-            scale_units="xy",
-            scale=1,
-            width=0.004,
-            color="0.4",
-        )
+        _yaw_arrows(ax, x, y, yaw, length=arrow, width=0.004, color="0.4")
         ax.scatter(x[reached], y[reached], s=22, color="tab:blue", label="every frame reached")
         if (~reached).any():
             ax.scatter(
@@ -672,33 +686,13 @@ def _plot_robust_group(
         if member is None:
             continue
         x, y, yaw = float(member["x_m"]), float(member["y_m"]), float(member["yaw_rad"])
-        plane.quiver(
-            x,
-            y,
-            arrow * math.cos(yaw),
-            arrow * math.sin(yaw),
-            angles="xy",
-            scale_units="xy",
-            scale=1,
-            width=0.004,
-            color="0.5",
-        )
+        _yaw_arrows(plane, x, y, yaw, length=arrow, width=0.004, color="0.5")
         plane.plot([theta.x, x], [theta.y, y], color="0.8", linewidth=0.8, zorder=0)
         plane.scatter([x], [y], s=22, color="tab:gray")
         plane.annotate(job, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
         xs += [x, x + arrow * math.cos(yaw)]
         ys += [y, y + arrow * math.sin(yaw)]
-    plane.quiver(
-        theta.x,
-        theta.y,
-        arrow * math.cos(theta.yaw),
-        arrow * math.sin(theta.yaw),
-        angles="xy",
-        scale_units="xy",
-        scale=1,
-        width=0.006,
-        color="tab:blue",
-    )
+    _yaw_arrows(plane, theta.x, theta.y, theta.yaw, length=arrow, width=0.006, color="tab:blue")
     plane.scatter([theta.x], [theta.y], s=110, marker="*", color="tab:blue", label="robust θ")
     plane.scatter([], [], s=22, color="tab:gray", label="each take's θ*")
     plane.plot([0], [0], marker="s", color="tab:orange", linestyle="none", label="robot base")
