@@ -22,7 +22,7 @@ import numpy as np
 from placement_benchmark import reference_problem
 
 from drake_collab import Cell, CostWeights, PlacementCost, load_robot
-from drake_collab.clearance import cell_clearance, human_clearance
+from drake_collab.drake.clearance import cell_clearance, exempt_link_frames, human_clearance
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
         q,
         human=aware.placed(theta).human,
         in_zone=aware.in_zone,
-        exempt_frames=aware.clearance_config.exempt_frames(robot),
+        exempt_frames=exempt_link_frames(robot, aware.clearance_config.exempt_links),
     )
     human_s = time.perf_counter() - start
     print(f"evaluate_with_gradient, 200 frames, median of {args.repeats}: "

@@ -30,8 +30,9 @@ import time
 
 import numpy as np
 
-from drake_collab import IkConfig, load_robot, rotation_angle, solve_ik, solve_trajectory_ik
+from drake_collab import IkConfig, load_robot, solve_ik, solve_trajectory_ik
 from drake_collab.batch import KinematicChain, solve_batch, solve_trajectory_batch
+from drake_collab.geometry.rotations import rotation_angle
 
 SOLVE = IkConfig(mode="constrained", position_tolerance=1e-5, orientation_tolerance=1e-4)
 # Per-axis tolerance 1e-4/√3 m keeps the norm within the protocol's 1e-4 m.

@@ -35,9 +35,9 @@ from drake_collab import (
     Scenario,
     load_robot,
     optimize_placement,
-    placement_ik_config,
     synthetic,
 )
+from drake_collab.schema.solvers import placement_ik_config
 
 KTH = Path(__file__).resolve().parents[1].parent / "shared" / "realdata" / "kth_handover_sample"
 

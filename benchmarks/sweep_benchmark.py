@@ -92,8 +92,8 @@ class LoadMonitor:
 
 def make_inputs(folder: Path, rate: float) -> None:
     from drake_collab import synthetic
-    from drake_collab.cell import Cell
     from drake_collab.io import save_demo_npz, save_points
+    from drake_collab.schema.cell import Cell
 
     for k in range(4):
         demo = synthetic.handover(seed=k, heading=0.3 * k).resample(rate)
@@ -104,7 +104,7 @@ def make_inputs(folder: Path, rate: float) -> None:
 
 
 def make_jobs(folder: Path, scenario: Any) -> list[Any]:
-    from drake_collab.sweep import Job
+    from drake_collab.sweep.runner import Job
 
     return [
         Job(
@@ -123,7 +123,7 @@ def make_jobs(folder: Path, scenario: Any) -> list[Any]:
 
 def run_serial(jobs: list[Any], out: Path) -> tuple[float, list[dict[str, Any]], int, int]:
     """The jobs one after the other in this process; the per-job code the workers run."""
-    from drake_collab.sweep import _Preparer, _run_task
+    from drake_collab.sweep.runner import _Preparer, _run_task
 
     out.mkdir()
     preparer = _Preparer(out)
@@ -207,8 +207,8 @@ def main() -> None:
     from distributed import Client, LocalCluster
     from threadpoolctl import threadpool_limits
 
-    from drake_collab.config import Scenario
-    from drake_collab.sweep import run_sweep
+    from drake_collab.schema.scenario import Scenario
+    from drake_collab.sweep.runner import run_sweep
 
     scenario = Scenario(restarts=args.restarts, max_iterations=args.max_iterations, keyframes=None)
     root = Path(tempfile.mkdtemp(prefix="sweep_benchmark_"))

@@ -1,7 +1,7 @@
 """ROS packages for Drake's parser: our shipped models and the user's local folders.
 
-Private: :mod:`drake_collab.robot` re-exports :func:`register_package` and
-:func:`models_path`; :mod:`drake_collab.cell` uses them for the files a user's
+Private: :mod:`drake_collab.drake.robot` re-exports :func:`register_package` and
+:func:`models_path`; :mod:`drake_collab.schema.cell` uses them for the files a user's
 cell comes from, without importing the robot module.
 """
 

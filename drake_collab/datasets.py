@@ -9,10 +9,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io.tabular import load_pose_csv
-from drake_collab.trajectory import Trajectory
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.motion.trajectory import Trajectory
 
 __all__ = ["KTH_RATE_HZ", "KTH_ROLES", "KTH_SEGMENTS", "kth_handover"]
 

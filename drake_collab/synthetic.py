@@ -3,7 +3,7 @@
 We ship no recordings, so everything here is generated: a two-person handover
 (:func:`handover`), the paper's toy cases (:func:`circle`, :func:`line`) and a
 human's hand positions while working in a robot cell (:func:`workspace_recording`;
-cells are described by :class:`~drake_collab.cell.Cell`). Every random thing takes
+cells are described by :class:`~drake_collab.schema.cell.Cell`). Every random thing takes
 ``seed`` (an int, a ``numpy.random.Generator`` or None) and is reproducible for a
 fixed int seed.
 
@@ -17,11 +17,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation, Slerp
 
-# Cell and Table live in drake_collab.cell; re-exported here for older callers.
-from drake_collab.cell import Cell, Table
-from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import InvalidInputError
-from drake_collab.trajectory import Trajectory
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.motion.trajectory import Trajectory
+
+# Cell and Table live in drake_collab.schema.cell; re-exported here for older callers.
+from drake_collab.schema.cell import Cell, Table
 
 __all__ = [
     "Cell",

@@ -17,14 +17,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from drake_collab import (
-    CollaborativeDemo,
-    HumanWorkspaceModel,
-    Trajectory,
-    models_path,
-    optimize_placement,
-    register_package,
-)
+from drake_collab import CollaborativeDemo, HumanWorkspaceModel, Trajectory, optimize_placement
+from drake_collab.drake.robot import models_path, register_package
 
 MARGIN = np.deg2rad(10.0)
 
@@ -161,7 +155,7 @@ def test_make_demos_handover_meets_the_requirements(iiwa):
 def test_the_real_kth_handover_places_in_both_cells_and_both_roles(realdata, iiwa):
     from drake_collab import Cell, CostWeights, synthetic
     from drake_collab.datasets import kth_handover
-    from drake_collab.roles import optimize_roles
+    from drake_collab.search.roles import optimize_roles
 
     take = kth_handover(realdata / "kth_handover_sample", robot="giver")
     demo = take.active_segment().smoothed(0.1).resample(10.0)
@@ -189,7 +183,7 @@ def table_under_the_blind_optimum(iiwa):
     from dataclasses import replace
 
     from drake_collab import Cell, CostWeights
-    from drake_collab.cell import Table
+    from drake_collab.schema.cell import Table
 
     demo, model, _ = _outsider_handover()
     blind = optimize_placement(demo, model, iiwa, restarts=3, seed=0, max_iterations=40,
@@ -206,7 +200,7 @@ def test_the_default_moves_off_a_table_the_blind_optimum_goes_through(
     table_under_the_blind_optimum, iiwa, tmp_path
 ):
     from drake_collab import PlacementBounds
-    from drake_collab.report import write_report
+    from drake_collab.report.site import write_report
 
     demo, model, blind, cell = table_under_the_blind_optimum
     aware = optimize_placement(demo, model, iiwa, cell=cell, restarts=3, seed=0,

@@ -17,11 +17,9 @@ from drake_collab import (
     HumanWorkspaceModel,
     PlacementCost,
     Trajectory,
-    placement_ik_config,
-    solve_batch,
-    solve_path_batch,
-    solve_trajectory_batch,
 )
+from drake_collab.batch import solve_batch, solve_path_batch, solve_trajectory_batch
+from drake_collab.schema.solvers import placement_ik_config
 
 THETA = (0.04, -0.03, 0.1)
 

@@ -18,17 +18,11 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import DiagramBuilder
 from scipy.spatial.transform import Rotation
 
-from drake_collab import (
-    IkConfig,
-    InvalidInputError,
-    Robot,
-    RobotModelError,
-    models_path,
-    register_package,
-    rotation_angle,
-    solve_ik,
-)
+from drake_collab import IkConfig, InvalidInputError, Robot, solve_ik
 from drake_collab.batch import KinematicChain, solve_batch, solve_trajectory_batch
+from drake_collab.drake.robot import models_path, register_package
+from drake_collab.exceptions import RobotModelError
+from drake_collab.geometry.rotations import rotation_angle
 
 SOFT = IkConfig(mode="soft")
 ROBOTS = ["iiwa", "lwr"]

@@ -10,16 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_collab import (
-    IkConfig,
-    InvalidInputError,
-    KinematicChain,
-    ik_sensitivities,
-    placement_ik_config,
-    solve_batch,
-    solve_path_batch,
-)
-from drake_collab.rotations import matrix_to_quaternion, quaternion_to_matrix
+from drake_collab import IkConfig, InvalidInputError
+from drake_collab.batch import KinematicChain, ik_sensitivities, solve_batch, solve_path_batch
+from drake_collab.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix
+from drake_collab.schema.solvers import placement_ik_config
 
 SOFT = IkConfig(mode="soft")
 MAX_JUMP = 0.5  # [rad], solve_path_batch's default

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from drake_collab import Cell, optimize_placement
-from drake_collab import visualization as viz
+from drake_collab.report import meshcat as viz
 
 CHROMIUM_FLAGS = (
     "--headless",

@@ -12,8 +12,9 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_collab import Cell, ConfigError, InvalidInputError, RobotModelError, Table
-from drake_collab.cell import (
+from drake_collab import Cell, ConfigError, InvalidInputError, Table
+from drake_collab.exceptions import RobotModelError
+from drake_collab.schema.cell import (
     CELL_MODEL_NAME,
     BoxObstacle,
     CylinderObstacle,

@@ -18,9 +18,15 @@ from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_collab.batch.chain import KinematicChain
-from drake_collab.cell import BoxObstacle, Cell, CylinderObstacle, Pedestal, SphereObstacle, Table
-from drake_collab.clearance import (
-    HandoverZone,
+from drake_collab.batch.clearance import (
+    ClearanceApproximation,
+    Obstacles,
+    clearance_penalty,
+    segment_box,
+    segment_point,
+    segment_segment,
+)
+from drake_collab.drake.clearance import (
     cell_clearance,
     handover_frames,
     human_clearance,
@@ -29,16 +35,17 @@ from drake_collab.clearance import (
     robot_geometries,
     self_clearance,
 )
-from drake_collab.clearance_batch import (
-    ClearanceApproximation,
-    Obstacles,
-    clearance_penalty,
-    segment_box,
-    segment_point,
-    segment_segment,
-)
+from drake_collab.drake.robot import load_robot
 from drake_collab.exceptions import ConfigError, InvalidInputError
-from drake_collab.robot import load_robot
+from drake_collab.schema.cell import (
+    BoxObstacle,
+    Cell,
+    CylinderObstacle,
+    Pedestal,
+    SphereObstacle,
+    Table,
+)
+from drake_collab.schema.clearance import HandoverZone
 
 _INERTIA = (
     '<inertial><mass value="1"/>'

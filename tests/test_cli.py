@@ -19,9 +19,9 @@ from drake_collab import (
     __version__,
     synthetic,
 )
-from drake_collab.cli import main
-from drake_collab.config import Scenario, save_scenario
+from drake_collab.cli.main import main
 from drake_collab.io.tabular import save_demo_npz, save_points, save_trajectory_csv
+from drake_collab.schema.scenario import Scenario, save_scenario
 
 
 def test_version_from_the_installed_console_script():

@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_collab import HumanWorkspaceModel, synthetic
-from drake_collab.cell import Cell
-from drake_collab.cli import main
+from drake_collab.cli.main import main
 from drake_collab.io import save_demo_npz, save_points
+from drake_collab.schema.cell import Cell
 
 
 @pytest.fixture(scope="module")

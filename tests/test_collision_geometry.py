@@ -31,9 +31,9 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_collab.collision_model import LinkCapsules, capsule_volume, link_capsules
+from drake_collab.drake.robot import models_path, register_package
 from drake_collab.exceptions import InvalidInputError, RobotModelError
-from drake_collab.robot import models_path, register_package
+from drake_collab.geometry.capsules import LinkCapsules, capsule_volume, link_capsules
 
 PKG = "drake_collab_models"
 DRAKE_PRIMITIVE_URL = "package://drake_models/iiwa_description/urdf/iiwa14_primitive_collision.urdf"

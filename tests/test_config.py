@@ -11,7 +11,7 @@ from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_collab import ConfigError, CostWeights, PlacementBounds
-from drake_collab.config import BoundsConfig, Scenario, load_scenario, save_scenario
+from drake_collab.schema.scenario import BoundsConfig, Scenario, load_scenario, save_scenario
 
 
 def test_round_trip_and_partial_files(tmp_path):
@@ -125,7 +125,7 @@ def test_overrides_know_the_fields():
 
 
 def test_the_documented_example_loads(tmp_path):
-    import drake_collab.config as config
+    import drake_collab.schema.scenario as config
 
     path = tmp_path / "example.yaml"
     path.write_text(textwrap.dedent(config.__doc__.split("::")[1]))

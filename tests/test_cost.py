@@ -13,13 +13,13 @@ from drake_collab import (
     HumanWorkspaceModel,
     IkConfig,
     InvalidInputError,
-    NotFittedError,
     Placement,
     PlacementCost,
     Trajectory,
-    joint_limit_term,
-    quaternion_angle,
 )
+from drake_collab.cost.placement_cost import joint_limit_term
+from drake_collab.exceptions import NotFittedError
+from drake_collab.geometry.rotations import quaternion_angle
 
 
 def _reachable_demo(robot, num=12, tool_offset=None):
@@ -194,7 +194,8 @@ def test_errors(iiwa, workspace_model):
     [("log_density", {}), ("density", {}), ("log_density", {"tempo": 20.0, "comfort": 50.0})],
 )
 def test_exact_gradient_matches_central_differences(iiwa, human_term, extra):
-    from drake_collab import Cell, finite_difference_gradient, synthetic
+    from drake_collab import Cell, synthetic
+    from drake_collab.search.descent import finite_difference_gradient
 
     demo = synthetic.handover(seed=0).smoothed(0.1).resample(10.0)
     cell = Cell.table_left()

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from drake_collab import CollaborativeDemo, InvalidInputError, Placement, Trajectory
-from drake_collab.plausibility import PlausibilityWarning, check_demo
+from drake_collab.workspace.plausibility import PlausibilityWarning, check_demo
 
 
 def linear(t, a, b, quats=True):

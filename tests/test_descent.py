@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_collab import CostBreakdown, DescentConfig, PlacementBounds, wrap_angle
-from drake_collab.descent import descend
+from drake_collab import DescentConfig, PlacementBounds
+from drake_collab.cost.breakdown import CostBreakdown
+from drake_collab.geometry.rotations import wrap_angle
+from drake_collab.search.descent import descend
 
 # Points of the displacement metric: a unit square around the demo origin.
 SQUARE = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]])
@@ -113,7 +115,7 @@ def test_a_non_finite_gradient_stops_the_descent_with_a_reason():
 
 
 def test_lbfgsb_in_centroid_coordinates_reaches_a_bowls_minimum():
-    from drake_collab.lbfgs import descend_lbfgsb
+    from drake_collab.search.lbfgs import descend_lbfgsb
 
     center = np.array([0.4, -0.3, 0.7])
     function = bowl(center, [1.0, 4.0, 0.5])
@@ -125,7 +127,7 @@ def test_lbfgsb_in_centroid_coordinates_reaches_a_bowls_minimum():
 
 
 def test_lbfgsb_crosses_plus_minus_pi_and_keeps_hard_bounds():
-    from drake_collab.lbfgs import descend_lbfgsb
+    from drake_collab.search.lbfgs import descend_lbfgsb
 
     settings = DescentConfig(step_tolerance=1e-8, cost_tolerance=0.0).validate()
     center = np.array([0.0, 0.0, np.pi - 0.05])
@@ -140,7 +142,7 @@ def test_lbfgsb_crosses_plus_minus_pi_and_keeps_hard_bounds():
 
 
 def test_centroid_coordinates_round_trip_and_chain_rule():
-    from drake_collab.lbfgs import CentroidCoordinates
+    from drake_collab.search.lbfgs import CentroidCoordinates
 
     rng = np.random.default_rng(0)
     coords = CentroidCoordinates(rng.normal([2.0, -1.0], 0.4, size=(50, 2)))

@@ -6,14 +6,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_collab import (
-    ConfigError,
-    IkConfig,
-    InvalidInputError,
-    rotation_angle,
-    solve_ik,
-    solve_trajectory_ik,
-)
+from drake_collab import ConfigError, IkConfig, InvalidInputError, solve_ik, solve_trajectory_ik
+from drake_collab.geometry.rotations import rotation_angle
 
 TIGHT = IkConfig(position_tolerance=1e-5, orientation_tolerance=1e-4)
 

@@ -15,8 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drake_collab import DataFormatError, GapTooLongError, InvalidInputError
-from drake_collab.exceptions import DrakeCollabError
+from drake_collab import DataFormatError, InvalidInputError
+from drake_collab.exceptions import DrakeCollabError, GapTooLongError
 from drake_collab.io import load_c3d, load_demo, load_points
 
 RATE = 100.0

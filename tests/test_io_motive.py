@@ -9,15 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from drake_collab import (
-    CollaborativeDemo,
-    DataFormatError,
-    GapTooLongError,
-    InvalidInputError,
-    Trajectory,
-)
+from drake_collab import CollaborativeDemo, DataFormatError, InvalidInputError, Trajectory
 from drake_collab import synthetic as syn
-from drake_collab.exceptions import DrakeCollabError
+from drake_collab.exceptions import DrakeCollabError, GapTooLongError
 from drake_collab.io import (
     load_demo,
     load_demo_motive,

@@ -17,11 +17,11 @@ from drake_collab import (
     MultiTakeResult,
     Placement,
     PlacementCost,
-    SummedCost,
     Trajectory,
-    finite_difference_gradient,
     optimize_placement,
 )
+from drake_collab.cost.summed import SummedCost
+from drake_collab.search.descent import finite_difference_gradient
 
 FAST = dict(restarts=2, max_iterations=25, progress=False, workers=1)
 THETA_TRUE = Placement(0.35, -0.25, 0.8)
@@ -114,7 +114,7 @@ def test_the_summed_cost_refuses_mixed_robots_and_names_the_take_of_a_non_finite
     summed = SummedCost(
         [PlacementCost(iiwa, take, Nowhere(), weights=weights) for take in takes]  # type: ignore[arg-type]
     )
-    from drake_collab import NonFiniteCostError
+    from drake_collab.exceptions import NonFiniteCostError
 
     with pytest.raises(NonFiniteCostError, match="take 'take_a'.*human"):
         summed.evaluate_with_gradient(THETA_TRUE)

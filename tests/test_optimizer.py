@@ -15,17 +15,17 @@ from drake_collab import (
     CostWeights,
     HumanWorkspaceModel,
     InvalidInputError,
-    NotFittedError,
     Placement,
     PlacementBounds,
     PlacementCost,
     PlacementResult,
     PlacementWarning,
     Trajectory,
-    finite_difference_gradient,
     optimize_placement,
     synthetic,
 )
+from drake_collab.exceptions import NotFittedError
+from drake_collab.search.descent import finite_difference_gradient
 
 FAST = dict(restarts=2, max_iterations=25, progress=False)
 
@@ -246,7 +246,7 @@ def test_bad_inputs(iiwa):
 
 
 def test_cost_for_result_reproduces_the_reported_cost(recovery, iiwa, tmp_path):
-    from drake_collab.optimizer import final_evaluation
+    from drake_collab.search.optimizer import final_evaluation
 
     _, model, _, _, result = recovery
     loaded = PlacementResult.load(result.save(tmp_path / "r.npz"))
@@ -276,7 +276,8 @@ def test_keyframe_search_refines_on_all_frames_and_saves(iiwa, tmp_path):
 
 
 def test_work_is_counted_once_and_numpy_settings_save(iiwa, tmp_path):
-    from drake_collab import IkConfig, placement_ik_config
+    from drake_collab import IkConfig
+    from drake_collab.schema.solvers import placement_ik_config
 
     demo, model, _ = _recovery_problem(iiwa, num=8)
     calls = []
@@ -385,7 +386,7 @@ def test_any_object_with_the_three_methods_is_a_workspace_model(iiwa):
 
 
 def test_a_non_finite_cost_stops_the_search_naming_the_term(iiwa):
-    from drake_collab import NonFiniteCostError
+    from drake_collab.exceptions import NonFiniteCostError
 
     demo, _, human_start = _recovery_problem(iiwa, num=6)
     with pytest.raises(NonFiniteCostError, match="human"):
@@ -402,7 +403,7 @@ def test_a_non_finite_cost_stops_the_search_naming_the_term(iiwa):
 def test_a_worker_killed_by_the_os_raises_instead_of_hanging(iiwa):
     import multiprocessing
 
-    from drake_collab import WorkerError
+    from drake_collab.exceptions import WorkerError
 
     if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("worker processes need the fork start method")

@@ -16,8 +16,8 @@ from drake_collab import (
     PlacementCost,
     Trajectory,
     optimize_placement,
-    plots,
 )
+from drake_collab.report import plots
 
 
 def small_problem(robot, num=15):

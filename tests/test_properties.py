@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from drake_collab import HumanWorkspaceModel, Placement, PlacementBounds, Trajectory, wrap_angle
+from drake_collab import HumanWorkspaceModel, Placement, PlacementBounds, Trajectory
+from drake_collab.geometry.rotations import wrap_angle
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from drake_collab import CollaborativeDemo, DataFormatError, GapTooLongError
+from drake_collab import CollaborativeDemo, DataFormatError
+from drake_collab.exceptions import GapTooLongError
 from drake_collab.io import (
     load_c3d,
     load_demo,

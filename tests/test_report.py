@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from drake_collab import InvalidInputError, optimize_placement
-from drake_collab.cli import main
+from drake_collab.cli.main import main
 from drake_collab.io.tabular import save_points
-from drake_collab.report import write_report
+from drake_collab.report.site import write_report
 
 FIGURES = (
     "placement.png",
@@ -28,7 +28,7 @@ FIGURES = (
     "errors.png",
     "clearances.png",
 )
-HAS_VISUALIZATION = importlib.util.find_spec("drake_collab.visualization") is not None
+HAS_VISUALIZATION = importlib.util.find_spec("drake_collab.report.meshcat") is not None
 FAST = dict(landscape_resolution=3, landscape_margin=0.2)
 
 
@@ -93,7 +93,7 @@ def test_skipped_figures_are_said_and_stale_ones_removed(inputs, tmp_path, iiwa,
     assert (lone / "landscape.png").is_file() and (lone / "result.npz").is_file()
     before = digests(lone)["result.npz"]
     # ... then without any model nor 3-D module: the earlier figures must not linger.
-    monkeypatch.setitem(sys.modules, "drake_collab.visualization", None)  # import -> ImportError
+    monkeypatch.setitem(sys.modules, "drake_collab.report.meshcat", None)  # import -> ImportError
     index = write_report(lone / "result.npz", lone, robot=iiwa, **FAST)
     text = index.read_text(encoding="utf-8")
     assert "no human workspace model" in text and "no 3-D view" in text
@@ -129,7 +129,7 @@ def test_bad_inputs_name_the_file(inputs, tmp_path, iiwa, lwr, capsys):
 
 
 def test_a_report_that_fails_half_way_leaves_the_folder_as_it_was(inputs, tmp_path):
-    import drake_collab.plots as plots
+    import drake_collab.report.plots as plots
 
     folder, _ = inputs
     out = tmp_path / "report"

@@ -1,4 +1,4 @@
-"""Retiming with Toppra on a smooth joint path (drake_collab.retime)."""
+"""Retiming with Toppra on a smooth joint path (drake_collab.drake.retime)."""
 
 from __future__ import annotations
 
@@ -11,18 +11,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_collab import (
-    InvalidInputError,
-    KinematicChain,
-    Robot,
-    RobotModelError,
-    Trajectory,
-    rotation_angle,
-    solve_path_batch,
-    synthetic,
-)
-from drake_collab.cost import placement_ik_config
-from drake_collab.retime import (
+from drake_collab import InvalidInputError, Robot, Trajectory, synthetic
+from drake_collab.batch import KinematicChain, solve_path_batch
+from drake_collab.drake.retime import (
     DEFAULT_ACCELERATION_LIMITS,
     Retiming,
     acceleration_limits_for,
@@ -31,6 +22,9 @@ from drake_collab.retime import (
     smooth_and_retime,
     smooth_joint_path,
 )
+from drake_collab.exceptions import RobotModelError
+from drake_collab.geometry.rotations import rotation_angle
+from drake_collab.schema.solvers import placement_ik_config
 
 # A user's own arm: two revolute joints, welded to the world, no acceleration limits.
 TWO_LINK_URDF = """<?xml version="1.0"?>
@@ -371,7 +365,7 @@ def test_start_and_end_at_rest_on_request(iiwa, slow_and_fast):
 
 
 def test_plot_retiming_draws_both_timings(iiwa, slow_and_fast, tmp_path):
-    from drake_collab.retime_plots import plot_retiming
+    from drake_collab.report.retime_plots import plot_retiming
 
     r = slow_and_fast["fast"].retiming
     out = tmp_path / "retiming.png"

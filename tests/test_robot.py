@@ -10,17 +10,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_collab import (
-    ConfigError,
-    FrameNotFoundError,
-    InvalidInputError,
-    Robot,
-    RobotModelError,
-    RobotSource,
-    load_robot,
-    models_path,
-    register_package,
-)
+from drake_collab import ConfigError, InvalidInputError, Robot, RobotSource, load_robot
+from drake_collab.drake.robot import models_path, register_package
+from drake_collab.exceptions import FrameNotFoundError, RobotModelError
 
 
 def test_shipped_models_load_with_their_defaults(iiwa, lwr):
@@ -333,7 +325,7 @@ def test_from_plant_refuses_a_scene_graph_that_is_not_the_plants(iiwa):
 
 def test_a_robot_loaded_in_a_cell_sees_the_cell():
     from drake_collab import Cell
-    from drake_collab.cell import CELL_MODEL_NAME, Pedestal
+    from drake_collab.schema.cell import CELL_MODEL_NAME, Pedestal
 
     cell = Cell.table_left()
     cell.pedestal = Pedestal(height=0.5)
@@ -361,7 +353,7 @@ def test_a_robot_loaded_in_a_cell_sees_the_cell():
 def test_a_loaded_robot_knows_its_source_and_rebuilds_from_it(iiwa, lwr):
     assert iiwa.source == RobotSource(name="iiwa14")
     assert lwr.source == RobotSource(name="lwr4")
-    again = lwr.source.load()
+    again = load_robot(lwr.source)
     assert again.name == "lwr4" and again.joint_names == lwr.joint_names
     q = np.array([0.3, -0.4, 0.5, 1.2, 0.2, -0.7, -0.1])
     np.testing.assert_array_equal(
@@ -382,7 +374,7 @@ def test_robot_source_yaml_round_trip_and_a_file_source(tmp_path):
     text = yaml_dump_typed(robot.source)
     back = yaml_load_typed(schema=RobotSource, data=text).validate()
     assert back == robot.source
-    rebuilt = back.load()
+    rebuilt = load_robot(back)
     assert rebuilt.end_effector_frame.name() == "iiwa_link_7"
     # A user's URL brings the URL's defaults, not the shipped model's rest posture.
     np.testing.assert_array_equal(rebuilt.rest_posture, np.zeros(7))

@@ -1,4 +1,4 @@
-"""drake_collab.rotations: conversions against Drake, the geodesic angle near 0 and π, Rz, wrap."""
+"""geometry.rotations: conversions against Drake, the geodesic angle near 0 and π, Rz, wrap."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pydrake.math import RotationMatrix
 
 import drake_collab
 from drake_collab import InvalidInputError
-from drake_collab.rotations import (
+from drake_collab.geometry.rotations import (
     matrix_angle,
     matrix_to_quaternion,
     quaternion_angle,
@@ -170,7 +170,7 @@ def test_wrap_angle_and_the_public_names():
     assert wrap_angle(math.pi) == math.pi
     assert wrap_angle(7.0) == pytest.approx(7.0 - 2 * math.pi)
     assert wrap_angle(-0.25) == -0.25
-    # The package-level names are this module's.
-    assert drake_collab.wrap_angle is wrap_angle
-    assert drake_collab.rotation_angle is rotation_angle
-    assert drake_collab.quaternion_angle is quaternion_angle
+    # The geometry package exports this module's names.
+    assert drake_collab.geometry.wrap_angle is wrap_angle
+    assert drake_collab.geometry.rotation_angle is rotation_angle
+    assert drake_collab.geometry.quaternion_angle is quaternion_angle

@@ -1,7 +1,7 @@
-"""The package's import graph has no cycle, counting imports inside functions.
+"""The package's layers: folders in one order, lower layers never import higher ones, no cycle.
 
-Imports under ``if TYPE_CHECKING:`` are left out: they never run (they only
-name types for annotations).
+Every import counts, also those inside functions and those under ``if TYPE_CHECKING:`` (a type
+that names a higher layer is a dependency on it, even where the run never imports it).
 """
 
 from __future__ import annotations
@@ -13,6 +13,27 @@ import drake_collab
 
 PACKAGE = Path(drake_collab.__file__).parent
 
+# Lowest first. A module may import its own layer and the layers before it.
+LAYERS: list[tuple[str, ...]] = [
+    ("_version", "exceptions", "_files", "_packages"),
+    ("geometry",),
+    ("motion",),
+    ("schema",),
+    ("workspace",),
+    ("io",),
+    ("datasets", "synthetic"),
+    ("drake",),
+    ("batch",),
+    ("cost",),
+    ("results",),
+    ("search",),
+    ("report",),
+    ("sweep",),
+    ("cli",),
+]
+MAX_TOP_LEVEL_MODULES = 12
+MAX_PUBLIC_NAMES = 40
+
 
 def _module_name(path: Path) -> str:
     parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
@@ -20,6 +41,16 @@ def _module_name(path: Path) -> str:
 
 
 MODULES = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _layer(module: str) -> int:
+    if module == "drake_collab":
+        return len(LAYERS)  # the package root re-exports from every layer
+    top = module.split(".")[1]
+    for index, names in enumerate(LAYERS):
+        if top in names:
+            return index
+    raise AssertionError(f"{module} is in no layer: add its folder to LAYERS")
 
 
 def _resolve(name: str) -> str | None:
@@ -35,16 +66,7 @@ def _imports(module: str) -> set[str]:
     path = MODULES[module]
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found: set[str] = set()
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    typing_only = {
-        id(inner)
-        for node in ast.walk(tree)
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
-        for inner in ast.walk(node)
-    }
-    for node in ast.walk(tree):
-        if id(node) in typing_only:
-            continue
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         names: list[str] = []
         if isinstance(node, ast.ImportFrom):
             base = node.module or ""
@@ -61,20 +83,35 @@ def _imports(module: str) -> set[str]:
     return found
 
 
+GRAPH = {module: _imports(module) for module in MODULES}
+
+
+def test_every_module_is_in_a_layer_and_imports_only_its_own_or_lower_ones():
+    assert "drake_collab.search.optimizer" in GRAPH and "drake_collab.schema.scenario" in GRAPH
+    upward = sorted(
+        f"{m} -> {t}" for m, deps in GRAPH.items() for t in deps if _layer(t) > _layer(m)
+    )
+    assert upward == [], "imports of a higher layer:\n" + "\n".join(upward)
+
+
+def test_a_module_in_a_lower_layer_that_imported_a_higher_one_would_be_found():
+    # The check itself: schema is below search.
+    assert _layer("drake_collab.schema.scenario") < _layer("drake_collab.search.optimizer")
+    assert _layer("drake_collab.io.formats") < _layer("drake_collab.drake.robot")
+
+
 def test_no_module_imports_itself_back():
-    graph = {module: _imports(module) for module in MODULES}
-    assert "drake_collab.optimizer" in graph and "drake_collab.config" in graph
     # The package itself re-exports everything; the modules must not lean on it.
     leaning = sorted(
-        m for m, deps in graph.items() if "drake_collab" in deps and m != "drake_collab"
+        m for m, deps in GRAPH.items() if "drake_collab" in deps and m != "drake_collab"
     )
     assert leaning == [], f"modules importing the package root: {leaning}"
     cycles = []
-    for start in graph:
+    for start in GRAPH:
         stack, seen = [(start, (start,))], set()
         while stack:
             node, path = stack.pop()
-            for nxt in graph[node]:
+            for nxt in GRAPH[node]:
                 if nxt == start:
                     cycles.append(" -> ".join((*path, nxt)))
                 elif nxt not in seen:
@@ -83,6 +120,22 @@ def test_no_module_imports_itself_back():
     assert cycles == [], "import cycles:\n" + "\n".join(sorted(set(cycles))[:10])
 
 
+def test_few_modules_at_the_top_and_a_curated_public_api():
+    top = sorted(p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__")
+    assert len(top) <= MAX_TOP_LEVEL_MODULES, top
+    public = drake_collab.__all__
+    assert len(public) <= MAX_PUBLIC_NAMES, len(public)
+    assert len(set(public)) == len(public)
+    for name in (
+        "optimize_placement", "optimize_roles", "load_robot", "Robot", "Trajectory",
+        "CollaborativeDemo", "HumanWorkspaceModel", "Scenario", "CostWeights", "Cell", "Table",
+        "PlacementResult", "MultiTakeResult", "DrakeCollabError", "PlacementWarning", "CostTerm",
+        "io", "synthetic", "datasets", "sweep",
+    ):  # fmt: skip
+        assert name in public and hasattr(drake_collab, name), name
+    folders = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert folders == {n for layer in LAYERS for n in layer if (PACKAGE / n).is_dir()}
+
+
 def test_config_does_not_import_the_optimiser():
-    graph = {module: _imports(module) for module in MODULES}
-    assert "drake_collab.optimizer" not in graph["drake_collab.config"]
+    assert "drake_collab.search.optimizer" not in GRAPH["drake_collab.schema.scenario"]

@@ -25,17 +25,11 @@ import pytest
 distributed = pytest.importorskip("distributed", reason="the sweep needs dask[distributed]")
 
 from drake_collab import PlacementResult, optimize_placement, synthetic  # noqa: E402
-from drake_collab.cell import Cell  # noqa: E402
-from drake_collab.config import Scenario, save_scenario  # noqa: E402
 from drake_collab.exceptions import ConfigError, InvalidInputError  # noqa: E402
 from drake_collab.io import load_demo, load_points, save_demo_npz, save_points  # noqa: E402
-from drake_collab.sweep import (  # noqa: E402
-    Job,
-    SweepConfig,
-    load_sweep,
-    run_sweep,
-)
-from drake_collab.sweep_report import (  # noqa: E402
+from drake_collab.schema.cell import Cell  # noqa: E402
+from drake_collab.schema.scenario import Scenario, save_scenario  # noqa: E402
+from drake_collab.sweep.report import (  # noqa: E402
     COLUMNS,
     RobustGroup,
     best_cell_per_demo,
@@ -43,7 +37,13 @@ from drake_collab.sweep_report import (  # noqa: E402
     theta_spread,
     write_report,
 )
-from drake_collab.workspace_model import HumanWorkspaceModel  # noqa: E402
+from drake_collab.sweep.runner import (  # noqa: E402
+    Job,
+    SweepConfig,
+    load_sweep,
+    run_sweep,
+)
+from drake_collab.workspace.model import HumanWorkspaceModel  # noqa: E402
 
 SCENARIO = Scenario(restarts=1, max_iterations=3, keyframes=None)
 CELLS = ("table_left", "table_right")

@@ -7,7 +7,8 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from scipy.spatial.transform import Rotation
 
-from drake_collab import GapTooLongError, InvalidInputError, Placement, Trajectory
+from drake_collab import InvalidInputError, Placement, Trajectory
+from drake_collab.exceptions import GapTooLongError
 
 OMEGA = np.array([0.3, -0.5, 0.8])  # constant angular velocity [rad/s]
 R0 = Rotation.from_euler("xyz", [0.2, -0.4, 1.1])

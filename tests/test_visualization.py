@@ -19,18 +19,16 @@ from drake_collab import (
     CollaborativeDemo,
     HumanWorkspaceModel,
     InvalidInputError,
-    NotFittedError,
     Placement,
     Robot,
-    RobotModelError,
     Trajectory,
     load_robot,
-    models_path,
     optimize_placement,
-    register_package,
 )
-from drake_collab import visualization as viz
-from drake_collab.cell import Pedestal, Wall
+from drake_collab.drake.robot import models_path, register_package
+from drake_collab.exceptions import NotFittedError, RobotModelError
+from drake_collab.report import meshcat as viz
+from drake_collab.schema.cell import Pedestal, Wall
 
 FPS = 30.0
 DURATION = 1.5  # [s] of the tiny demonstration
@@ -383,7 +381,7 @@ def test_frames_closer_than_their_margin_are_marked_in_the_scene(iiwa):
     import dataclasses
 
     from drake_collab import Cell, HumanWorkspaceModel, optimize_placement, synthetic
-    from drake_collab.visualization import RESULT_PATH, show_result, start_meshcat
+    from drake_collab.report.meshcat import RESULT_PATH, show_result, start_meshcat
 
     demo = synthetic.handover(seed=0).smoothed(0.1).resample(8.0)
     cell = Cell.table_left()

@@ -15,22 +15,17 @@ from scipy.stats import multivariate_normal  # noqa: E402
 from sklearn.exceptions import ConvergenceWarning  # noqa: E402
 from sklearn.utils.estimator_checks import parametrize_with_checks  # noqa: E402
 
-from drake_collab import (  # noqa: E402
-    Cell,
-    DataFormatError,
-    HumanWorkspaceModel,
-    InvalidInputError,
-    NotFittedError,
-)
+from drake_collab import Cell, DataFormatError, HumanWorkspaceModel, InvalidInputError  # noqa: E402
 from drake_collab import synthetic as syn  # noqa: E402
-from drake_collab.plausibility import (  # noqa: E402
+from drake_collab.exceptions import NotFittedError  # noqa: E402
+from drake_collab.workspace.model import (  # noqa: E402
+    MIN_POINTS_PER_COMPONENT_PER_DIMENSION,
+    WEIGHT_SUM_TOLERANCE,
+)
+from drake_collab.workspace.plausibility import (  # noqa: E402
     PlausibilityWarning,
     characteristic_length,
     check_scale,
-)
-from drake_collab.workspace_model import (  # noqa: E402
-    MIN_POINTS_PER_COMPONENT_PER_DIMENSION,
-    WEIGHT_SUM_TOLERANCE,
 )
 
 WEIGHTS = np.array([0.5, 0.3, 0.2])

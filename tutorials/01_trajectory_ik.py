@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_collab import IkConfig, load_robot, solve_trajectory_ik, synthetic
-from drake_collab.plots import plot_tracking_errors
-from drake_collab.quickstart import write_joint_csv
+from drake_collab.cli.quickstart import write_joint_csv
+from drake_collab.report.plots import plot_tracking_errors
 
 NAME = "01_trajectory_ik"
 ROBOTS = ("iiwa14", "lwr4")
@@ -66,9 +66,9 @@ def show_in_meshcat(runs: dict, paths: dict) -> None:
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from drake_collab import models_path, register_package
-    from drake_collab.robot import SHIPPED_MODELS
-    from drake_collab.visualization import keep_open, start_meshcat
+    from drake_collab.drake.robot import models_path, register_package
+    from drake_collab.report.meshcat import keep_open, start_meshcat
+    from drake_collab.schema.robot_source import SHIPPED_MODELS
 
     meshcat = start_meshcat()
     builder = DiagramBuilder()

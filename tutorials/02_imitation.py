@@ -32,7 +32,7 @@ from drake_collab import (
     optimize_placement,
     synthetic,
 )
-from drake_collab.plots import plot_placements
+from drake_collab.report.plots import plot_placements
 
 NAME = "02_imitation"
 # Where each take was recorded: circle centre (x, y, z) [m] and heading [rad].
@@ -127,7 +127,7 @@ def main(argv=None) -> None:
     print(f"wrote {out / 'demonstrations.png'}, {out / 'placements.png'}")
 
     if args.meshcat:
-        from drake_collab.visualization import keep_open, show_result, start_meshcat
+        from drake_collab.report.meshcat import keep_open, show_result, start_meshcat
 
         meshcat = start_meshcat()
         show_result(meshcat, results["A"], robot=robot, workspace_model=model)

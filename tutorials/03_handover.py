@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 from drake_collab import Cell, HumanWorkspaceModel, load_robot, optimize_placement, synthetic
-from drake_collab.plots import plot_placements, plot_workspace_model
-from drake_collab.visualization import export_html, keep_open, show_result, start_meshcat
+from drake_collab.report.meshcat import export_html, keep_open, show_result, start_meshcat
+from drake_collab.report.plots import plot_placements, plot_workspace_model
 
 NAME = "03_handover"
 

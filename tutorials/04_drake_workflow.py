@@ -30,18 +30,10 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_collab import (
-    Cell,
-    HumanWorkspaceModel,
-    Robot,
-    Table,
-    models_path,
-    optimize_placement,
-    register_package,
-    synthetic,
-)
-from drake_collab.quickstart import write_joint_csv
-from drake_collab.visualization import export_html, keep_open, start_meshcat
+from drake_collab import Cell, HumanWorkspaceModel, Robot, Table, optimize_placement, synthetic
+from drake_collab.cli.quickstart import write_joint_csv
+from drake_collab.drake.robot import models_path, register_package
+from drake_collab.report.meshcat import export_html, keep_open, start_meshcat
 
 NAME = "04_drake_workflow"
 MODELS = "package://drake_collab_models"

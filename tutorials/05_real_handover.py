@@ -28,9 +28,9 @@ from pathlib import Path
 
 from drake_collab import Cell, CostWeights, HumanWorkspaceModel, load_robot, synthetic
 from drake_collab.datasets import kth_handover
-from drake_collab.plots import plot_placements
-from drake_collab.report import write_report
-from drake_collab.roles import optimize_roles
+from drake_collab.report.plots import plot_placements
+from drake_collab.report.site import write_report
+from drake_collab.search.roles import optimize_roles
 
 NAME = "05_real_handover"
 DEFAULT_DATA = (

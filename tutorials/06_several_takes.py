@@ -32,12 +32,12 @@ from drake_collab import (
     HumanWorkspaceModel,
     PlacementCost,
     Scenario,
-    final_evaluation,
     load_robot,
     optimize_placement,
     synthetic,
 )
-from drake_collab.plots import plot_placements
+from drake_collab.report.plots import plot_placements
+from drake_collab.search.optimizer import final_evaluation
 
 NAME = "06_several_takes"
 

@@ -50,10 +50,10 @@ batch-first.
 """
 
 from drake_collab.batch.chain import KinematicChain
-from drake_collab.batch.config import BatchIkConfig
 from drake_collab.batch.path import solve_path_batch
 from drake_collab.batch.sensitivities import IkSensitivities, ik_sensitivities
 from drake_collab.batch.solve import BatchIkResult, solve_batch, solve_trajectory_batch
+from drake_collab.schema.batch_ik import BatchIkConfig
 
 __all__ = [
     "BatchIkConfig",

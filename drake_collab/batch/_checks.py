@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from drake_collab.drake.ik import check_positions
 from drake_collab.exceptions import InvalidInputError
-from drake_collab.ik import check_positions
 
 
 def check_targets(

@@ -16,8 +16,8 @@ import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
+from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
-from drake_collab.robot import Robot
 
 __all__ = ["KinematicChain"]
 

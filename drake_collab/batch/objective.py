@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_collab.batch.chain import KinematicChain, _cross
-from drake_collab.ik import IkConfig
-from drake_collab.rotations import matrix_angle
+from drake_collab.geometry.rotations import matrix_angle
+from drake_collab.schema.solvers import IkConfig
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,10 @@ import numpy.typing as npt
 
 from drake_collab.batch.chain import KinematicChain
 from drake_collab.batch.solve import BatchIkResult, solve_batch, solve_trajectory_batch
+from drake_collab.drake.ik import check_path
 from drake_collab.exceptions import InvalidInputError
-from drake_collab.ik import IkConfig, check_path
-from drake_collab.rotations import quaternion_to_matrix
+from drake_collab.geometry.rotations import quaternion_to_matrix
+from drake_collab.schema.solvers import IkConfig
 
 __all__ = ["solve_path_batch"]
 

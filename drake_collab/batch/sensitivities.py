@@ -12,7 +12,7 @@ from drake_collab.batch._checks import as_batch, check_targets
 from drake_collab.batch.chain import KinematicChain
 from drake_collab.batch.objective import _evaluate, _Weights
 from drake_collab.exceptions import InvalidInputError
-from drake_collab.ik import IkConfig
+from drake_collab.schema.solvers import IkConfig
 
 __all__ = ["IkSensitivities", "ik_sensitivities"]
 

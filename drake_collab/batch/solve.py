@@ -11,13 +11,14 @@ import numpy.typing as npt
 
 from drake_collab.batch._checks import as_batch, check_targets
 from drake_collab.batch.chain import KinematicChain
-from drake_collab.batch.config import HESSIANS
 from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt
 from drake_collab.batch.objective import _rotation_angles, _Weights
 from drake_collab.batch.sensitivities import _sensitivities, ik_sensitivities
+from drake_collab.drake.ik import check_path
 from drake_collab.exceptions import InvalidInputError
-from drake_collab.ik import IkConfig, check_path
-from drake_collab.rotations import quaternion_to_matrix
+from drake_collab.geometry.rotations import quaternion_to_matrix
+from drake_collab.schema.batch_ik import HESSIANS
+from drake_collab.schema.solvers import IkConfig
 
 __all__ = ["BatchIkResult", "solve_batch", "solve_trajectory_batch"]
 

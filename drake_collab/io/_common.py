@@ -27,7 +27,7 @@ from drake_collab.exceptions import (
     GapTooLongError,
     InvalidInputError,
 )
-from drake_collab.trajectory import GAP_FACTOR, TIME_TOL, Trajectory
+from drake_collab.motion.trajectory import GAP_FACTOR, TIME_TOL, Trajectory
 
 PathLike = str | os.PathLike[str]
 OnLongGap = Literal["raise", "drop"]

@@ -42,7 +42,7 @@ from drake_collab.io._common import (
     name_list,
     wanted_names,
 )
-from drake_collab.trajectory import Trajectory
+from drake_collab.motion.trajectory import Trajectory
 
 __all__ = ["C3D_UNITS", "load_c3d"]
 

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     PathLike,
@@ -30,7 +29,8 @@ from drake_collab.io.c3d import load_c3d
 from drake_collab.io.motive import load_demo_motive, plausible_demo, read_motive_csv
 from drake_collab.io.tabular import load_demo_csv, load_demo_npz
 from drake_collab.io.tabular import load_points as load_table_points
-from drake_collab.trajectory import Trajectory
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.motion.trajectory import Trajectory
 
 __all__ = ["is_motive_export", "load_demo", "load_points"]
 

@@ -55,7 +55,6 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     C_ZM,
@@ -76,8 +75,9 @@ from drake_collab.io._common import (
     wanted_names,
     write_text,
 )
-from drake_collab.plausibility import check_demo
-from drake_collab.trajectory import TIME_TOL, Trajectory
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.motion.trajectory import TIME_TOL, Trajectory
+from drake_collab.workspace.plausibility import check_demo
 
 __all__ = [
     "EULER_ORDERS",
@@ -817,7 +817,7 @@ def load_demo_motive(
         name: the demo's name (default: the take name).
         length_units, y_up, rotation_type: see :func:`read_motive_csv`.
         check_plausible: refuse hands that do not move like a person's in metres
-            (see :func:`drake_collab.plausibility.check_demo`) — typically a file
+            (see :func:`drake_collab.workspace.plausibility.check_demo`) — typically a file
             labelled Millimeters that holds metres; pass False if the data are right.
 
     The demo spans the frames where both bodies are tracked (after gap filling).

@@ -31,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_collab.demo import CollaborativeDemo
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     PathLike,
@@ -50,7 +49,8 @@ from drake_collab.io._common import (
     unit_quaternions,
     write_text,
 )
-from drake_collab.trajectory import Trajectory
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.motion.trajectory import Trajectory
 
 __all__ = [
     "load_demo_csv",

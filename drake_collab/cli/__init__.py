@@ -1,0 +1,1 @@
+"""The ``drake-collab`` command: its subcommands and the ``make demo`` quick start."""

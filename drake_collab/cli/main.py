@@ -1,0 +1,317 @@
+"""The ``drake-collab`` command line.
+
+Bad input exits with status 2 and one line on stderr naming the file and the
+problem; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from drake_collab._version import __version__
+from drake_collab.exceptions import DrakeCollabError
+
+if TYPE_CHECKING:
+    from drake_collab.schema.robot_source import RobotSource
+    from drake_collab.schema.scenario import Scenario
+    from drake_collab.workspace.model import HumanWorkspaceModel
+
+__all__ = ["main"]
+
+
+def _refuse_input_overwrite(out: Path, *inputs: str | os.PathLike[str] | None) -> None:
+    for given in inputs:
+        if given is not None and Path(given).exists() and out.exists() and out.samefile(given):
+            raise DrakeCollabError(f"--out {out} is one of the inputs; choose another path")
+
+
+def _cmd_ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from drake_collab.cli.quickstart import write_joint_csv
+    from drake_collab.drake.ik import solve_trajectory_ik
+    from drake_collab.drake.robot import load_robot
+    from drake_collab.io.tabular import load_trajectory_csv
+    from drake_collab.schema.solvers import IkConfig
+
+    out = Path(args.out)
+    _refuse_input_overwrite(out, args.poses)
+    if out.exists() and not args.overwrite:
+        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
+    trajectory = load_trajectory_csv(args.poses)
+    robot = load_robot(args.robot, end_effector=args.end_effector)
+    config = IkConfig(mode=args.mode, position_only=args.position_only)
+    result = solve_trajectory_ik(robot, trajectory.positions, trajectory.quaternions, config=config)
+    write_joint_csv(
+        out,
+        trajectory.times,
+        robot.joint_names,
+        result.q,
+        result.success,
+        result.position_error,
+        result.orientation_error,
+    )
+    print(
+        f"{robot.name}: {int(result.success.sum())}/{result.num_frames} frames reached, "
+        f"max position error {1e3 * result.position_error.max():.3f} mm, "
+        f"max orientation error {np.rad2deg(np.nanmax(result.orientation_error, initial=0)):.3f}"
+        f" deg -> {out}"
+    )
+    return 0
+
+
+def _load_workspace(path: Path, seed: int) -> HumanWorkspaceModel:
+    from drake_collab.io.tabular import load_points
+    from drake_collab.workspace.model import HumanWorkspaceModel
+
+    if path.suffix.lower() == ".json":
+        return HumanWorkspaceModel.load(path)
+    return HumanWorkspaceModel(random_state=seed).fit(load_points(path))
+
+
+def _is_plain_demo(path: str) -> bool:
+    """A demo NPZ or demo CSV (both parts inside), not a motion-capture take."""
+    from drake_collab.io import is_motive_export
+
+    suffix = Path(path).suffix.lower()
+    return suffix == ".npz" or (suffix == ".csv" and not is_motive_export(Path(path)))
+
+
+def _robot_source(
+    name_or_path: str | None, end_effector: str | None, scenario: Scenario
+) -> RobotSource:
+    """--robot / --end-effector on top of the scenario's robot."""
+    from drake_collab.schema.robot_source import SHIPPED_MODELS, RobotSource
+
+    base = scenario.robot or RobotSource()
+    if name_or_path is None:
+        return replace(base, end_effector=end_effector)
+    is_model_file = "://" in name_or_path or name_or_path.endswith(
+        (".urdf", ".sdf", ".xml", ".dmd.yaml")
+    )
+    if name_or_path in SHIPPED_MODELS or not is_model_file:
+        return RobotSource(name=name_or_path, end_effector=end_effector)
+    return RobotSource(name=Path(name_or_path).stem, url=name_or_path, end_effector=end_effector,
+                       packages=dict(base.packages))  # fmt: skip
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from drake_collab._files import checked_output
+    from drake_collab.cli.quickstart import write_joint_outputs
+    from drake_collab.io import load_demo
+    from drake_collab.schema.scenario import Scenario, load_scenario
+    from drake_collab.search.optimizer import optimize_placement
+
+    out = Path(args.out)
+    # Every setting and the output path are checked before the search starts.
+    if out.suffix != ".npz":
+        raise DrakeCollabError(f"--out {out}: a result is written as .npz")
+    _refuse_input_overwrite(out, args.demo, args.workspace, args.config)
+    if out.exists() and not args.overwrite:
+        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
+    checked_output(out, overwrite=args.overwrite)
+    for side in (out.stem + "_joints.csv", out.stem + "_joints_retimed.csv"):
+        if out.with_name(side).exists() and not args.overwrite:
+            raise DrakeCollabError(
+                f"{out.with_name(side)} exists (written beside --out); pass --overwrite or "
+                "choose another --out"
+            )
+    if args.human is not None and args.human == args.robot_body:
+        raise DrakeCollabError(
+            f"--human and --robot-body both name '{args.human}': the two parts of a "
+            "demonstration are two different bodies"
+        )
+    scenario = load_scenario(args.config) if args.config else Scenario()
+    overrides: dict[str, object] = {}
+    if args.restarts is not None:
+        overrides["restarts"] = args.restarts
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.method is not None:
+        overrides["method"] = args.method
+    if args.robot is not None or args.end_effector is not None:
+        overrides["robot"] = _robot_source(args.robot, args.end_effector, scenario)
+    scenario = scenario.with_overrides(**overrides).canonical()
+    auto = args.robot_body == "auto"
+    if auto and args.human is not None and args.partner is None and not _is_plain_demo(args.demo):
+        raise DrakeCollabError(
+            "--robot-body auto needs both partners of a motion-capture take: --human A --partner B"
+        )
+    demo = load_demo(Path(args.demo), human=args.human,
+                     robot=args.partner if auto else args.robot_body)  # fmt: skip
+    model = _load_workspace(Path(args.workspace), scenario.seed)
+    options = dict(scenario=scenario, progress=not args.quiet,
+                   check_plausible=not args.no_plausibility_check)  # fmt: skip
+    if auto:
+        from drake_collab.search.roles import optimize_roles
+
+        best, other = optimize_roles(demo, model, **options)  # type: ignore[arg-type]
+        result = best.result
+        print(
+            f"roles: the robot replaces the {best.robot_part} ({best.role}): cost "
+            f"{best.result.cost.total:.6g}, {best.requirements}/3 requirements met; as the "
+            f"{other.robot_part}: cost {other.result.cost.total:.6g}, {other.requirements}/3 "
+            f"(difference {other.result.cost.total - best.result.cost.total:+.4g})"
+        )
+    else:
+        result = optimize_placement(demo, model, **options)  # type: ignore[call-overload]
+    result.save(out, overwrite=True)
+    written, timing = write_joint_outputs(result, out.with_name(out.stem + "_joints"),
+                                          overwrite=args.overwrite)  # fmt: skip
+    print(result.summary())
+    print(timing)
+    print(f"-> {out}, " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from drake_collab.cli.quickstart import run_handover_demo
+
+    result = run_handover_demo(args.out, quick=args.quick, overwrite=args.overwrite)
+    print(result.summary())
+    print(f"-> {args.out}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from drake_collab.report.site import write_report
+
+    index = write_report(
+        args.result,
+        args.out,
+        workspace=args.workspace,
+        robot=args.robot,
+        cell=args.cell,
+        landscape_resolution=args.resolution,
+    )
+    print(index)
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    try:
+        from drake_collab.sweep.runner import run_sweep_command
+    except ImportError as err:
+        raise DrakeCollabError(
+            f"drake-collab sweep needs Dask distributed ({err.name} is missing): "
+            "pip install 'drake-collab[scale]'"
+        ) from err
+    return run_sweep_command(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="drake-collab", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"drake-collab {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    ik = sub.add_parser("ik", help="trajectory IK of a CSV of poses (t,x,y,z,qw,qx,qy,qz)")
+    ik.add_argument("--poses", required=True, help="CSV with header t,x,y,z[,qw,qx,qy,qz]")
+    ik.add_argument("--robot", default="iiwa14", help="iiwa14, lwr4 or a URDF/SDF path")
+    ik.add_argument("--end-effector", default=None, help="end-effector frame name")
+    ik.add_argument("--mode", choices=("soft", "constrained"), default="soft")
+    ik.add_argument("--position-only", action="store_true")
+    ik.add_argument("--out", required=True, help="joint trajectory CSV to write")
+    ik.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    ik.set_defaults(func=_cmd_ik)
+
+    opt = sub.add_parser("optimize", help="optimise the placement of a demonstration")
+    opt.add_argument(
+        "--demo",
+        required=True,
+        help="demonstration: Motive CSV, demo CSV (part,t,x,...), NPZ or C3D",
+    )
+    opt.add_argument("--human", help="Motive rigid body (or C3D marker) of the human part")
+    opt.add_argument(
+        "--robot-body",
+        help="Motive rigid body / bone (or C3D marker) of the robot part; 'auto': "
+        "place both role assignments and keep the better",
+    )
+    opt.add_argument("--partner", help="with --robot-body auto: the other partner's body")
+    opt.add_argument(
+        "--workspace",
+        required=True,
+        help="where humans work: points CSV (x,y[,z]) / NPZ, or a saved model .json",
+    )
+    opt.add_argument(
+        "--robot",
+        default=None,
+        help="iiwa14, lwr4 or a URDF/SDF path (default: the scenario's, iiwa14)",
+    )
+    opt.add_argument("--end-effector", default=None, help="end-effector frame name")
+    opt.add_argument("--restarts", type=int, default=None, help="random restarts (default 8)")
+    opt.add_argument("--seed", type=int, default=None, help="seed of the restarts (default 0)")
+    opt.add_argument("--method", choices=("default", "paper"), default=None)
+    opt.add_argument("--config", default=None, help="scenario YAML (weights, bounds, IK, ...)")
+    opt.add_argument("--out", required=True, help="result .npz to write")
+    opt.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    opt.add_argument("--quiet", action="store_true", help="no progress bar")
+    opt.add_argument(
+        "--no-plausibility-check",
+        action="store_true",
+        help="accept heights, extents and scales a person's wrist hardly has",
+    )
+    opt.set_defaults(func=_cmd_optimize)
+
+    demo = sub.add_parser("demo", help="the handover demo `make demo` runs")
+    demo.add_argument("--out", default="out/handover", help="output folder")
+    demo.add_argument("--quick", action="store_true", help="small sizes (for tests)")
+    demo.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a non-empty folder the demo did not make",
+    )
+    demo.set_defaults(func=_cmd_demo)
+
+    rep = sub.add_parser("report", help="figures, 3-D scene and index.html of a result")
+    rep.add_argument("result", help="result .npz (from optimize or demo)")
+    rep.add_argument("--out", required=True, help="report folder (made if missing)")
+    rep.add_argument(
+        "--workspace",
+        default=None,
+        help="saved model .json or points CSV/NPZ (default: workspace_model.json beside RESULT)",
+    )
+    rep.add_argument("--robot", default="iiwa14", help="iiwa14, lwr4 or a URDF/SDF path")
+    rep.add_argument("--cell", choices=("table_left", "table_right"), default=None,
+                     help="draw this synthetic cell's tables")  # fmt: skip
+    rep.add_argument("--resolution", type=int, default=25, help="landscape grid nodes per axis")
+    rep.set_defaults(func=_cmd_report)
+
+    sweep = sub.add_parser(
+        "sweep", help="many demos × cells × robots × roles on Dask, resumable (extra: scale)"
+    )
+    from drake_collab.sweep.runner import add_sweep_arguments  # (Dask is imported only to run)
+
+    add_sweep_arguments(sweep)
+    sweep.set_defaults(func=_cmd_sweep)
+    return parser
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; bad input exits 2 with one line on stderr, never a traceback."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (DrakeCollabError, OSError) as err:
+        print(f"drake-collab {args.command}: error: {_one_line(err)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"drake-collab {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # noqa: BLE001 - a bug of ours: one line, the trace on request
+        if os.environ.get("DRAKE_COLLAB_DEBUG"):
+            raise
+        print(
+            f"drake-collab {args.command}: internal error ({type(err).__name__}: "
+            f"{_one_line(err)}); set DRAKE_COLLAB_DEBUG=1 for the traceback and please report it",
+            file=sys.stderr,
+        )
+        return 1

@@ -1,0 +1,3 @@
+"""Everything that builds or queries a Drake diagram: the robot, Drake's IK, exact SceneGraph
+clearances, and Toppra retiming.
+"""

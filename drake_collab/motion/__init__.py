@@ -1,0 +1,4 @@
+"""Recorded motion: :class:`~drake_collab.motion.trajectory.Trajectory` (one body's poses over
+time) and :class:`~drake_collab.motion.demo.CollaborativeDemo` (the robot's part, the human's part
+and the other tracked bodies).
+"""

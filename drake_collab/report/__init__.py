@@ -1,0 +1,1 @@
+"""What a person looks at: matplotlib figures, the HTML report, and the Meshcat scene."""

@@ -1,0 +1,3 @@
+"""What a search returns and saves: one take's result, several takes' result, restart
+histories.
+"""

@@ -1,0 +1,112 @@
+"""Settings of the batched solver: :class:`BatchIkConfig` (loadable with ``yaml_load_typed``).
+
+No ``from __future__ import annotations`` here: Drake's YAML reader needs the
+fields' real types.
+"""
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any
+
+from drake_collab.exceptions import ConfigError
+
+__all__ = ["HESSIANS", "BatchIkConfig"]
+
+HESSIANS = ("hybrid", "exact", "gauss-newton")
+
+
+@dataclass
+class BatchIkConfig:
+    """Settings of the batched soft-IK solver as the placement cost uses it.
+
+    The *objective* (weights, success tolerances, ``position_only``, ``seed``)
+    comes from :class:`~drake_collab.IkConfig`; these are the solver's own
+    settings, which Drake's ``IkConfig.max_iterations`` and
+    ``IkConfig.solver_tolerance`` do not affect. The defaults are the ones the
+    placement cost has always used, so results do not change.
+
+    Attributes:
+        max_iterations: Levenberg–Marquardt iterations per frame and start.
+        tolerance: step tolerance [rad or m]: a frame stops when a nearly
+            undamped step moves no joint more than this. 1e-6 inside the
+            placement cost (measured on the 200-frame handover: φ changes by
+            2e-7 of 36 and its gradient by 1e-5 relative against 1e-9, and a
+            third of the iterations are saved); the bare solver functions
+            default to 1e-9.
+        damping: initial Levenberg damping λ [objective / rad²].
+        max_step: largest change of any joint in one step [rad or m], a box
+            trust region that keeps each frame in its seed's basin; ``inf``
+            for none.
+        restarts: random restarts per frame that misses its target (seeds
+            uniform in the limits, from ``IkConfig.seed``); 0 in the cost.
+        hessian: ``"hybrid"`` (Gauss–Newton while it makes fast progress,
+            exact Newton once it does not), ``"exact"`` or ``"gauss-newton"``.
+        max_jump: largest joint change between consecutive frames [rad or m]
+            the path solve leaves alone (:func:`~drake_collab.batch.solve_path_batch`).
+        max_sweeps: re-solves at most of the path solve's branch repair.
+    """
+
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    damping: float = 1e-6
+    max_step: float = 0.3
+    restarts: int = 0
+    hessian: str = "hybrid"
+    max_jump: float = 0.5
+    max_sweeps: int = 8
+
+    def validate(self) -> "BatchIkConfig":
+        """Raise ``ConfigError`` on an invalid setting; return self."""
+        for name, least in (("max_iterations", 1), ("restarts", 0), ("max_sweeps", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise ConfigError(f"BatchIkConfig.{name} must be an integer, got {value!r}")
+            if value < least:
+                raise ConfigError(f"BatchIkConfig.{name} must be >= {least}, got {value!r}")
+        for name in ("tolerance", "damping", "max_jump"):
+            value = getattr(self, name)
+            if not _positive(value, allow_inf=False):
+                raise ConfigError(
+                    f"BatchIkConfig.{name} must be a finite number > 0, got {value!r}"
+                )
+        if not _positive(self.max_step, allow_inf=True):
+            raise ConfigError(
+                f"BatchIkConfig.max_step must be > 0 (inf for no limit) [rad or m], "
+                f"got {self.max_step!r}"
+            )
+        if self.hessian not in HESSIANS:
+            raise ConfigError(
+                f"BatchIkConfig.hessian must be one of {', '.join(HESSIANS)}, got {self.hessian!r}"
+            )
+        return self
+
+    def solver_options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~drake_collab.batch.solve_batch` these settings fix.
+
+        ``max_step = inf`` becomes ``None`` (no trust region).
+        """
+        return {
+            "max_iterations": int(self.max_iterations),
+            "tolerance": float(self.tolerance),
+            "damping": float(self.damping),
+            "max_step": None if math.isinf(self.max_step) else float(self.max_step),
+            "restarts": int(self.restarts),
+            "hessian": self.hessian,
+        }
+
+    def path_options(self) -> dict[str, Any]:
+        """:meth:`solver_options` plus ``max_jump`` and ``max_sweeps``, for
+        :func:`~drake_collab.batch.solve_path_batch`."""
+        return {
+            **self.solver_options(),
+            "max_jump": float(self.max_jump),
+            "max_sweeps": int(self.max_sweeps),
+        }
+
+
+def _positive(value: object, *, allow_inf: bool) -> bool:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    number = float(value)
+    return number > 0 and (allow_inf or math.isfinite(number))

@@ -1,0 +1,335 @@
+"""The one description of a placement problem: :class:`Scenario`, and its YAML files.
+
+A scenario says which robot, which cell, which weights, bounds, IK and solver
+settings, tool offset, restarts, seed and workers; :func:`optimize_placement`
+takes it (``scenario=``), every saved result carries it, and
+``PlacementResult.load(path).scenario`` gives it back typed. It loads through
+``pydrake.common.yaml.yaml_load_typed``; every field is optional::
+
+    robot: {name: iiwa14}        # or {name: my_arm, url: package://..., end_effector: tool0,
+                                 #     packages: {my_pkg: /path/to/my_pkg}}
+    cell: {tables: [{center: [0.5, 0.85], size: [1.6, 0.7], height: 0.75}]}
+    weights: {accuracy: 1.0e6, human: 2.0, human_term: log_density}
+    bounds: {x: [-1.5, 1.5], y: [-1.5, 1.5], yaw: [-3.141592653589793, 3.141592653589793]}
+    ik: {position_weight: 1.0e4, rest_posture_weight: 0.01}   # the soft-IK objective
+    batch: {max_iterations: 100, tolerance: 1.0e-6}           # the batched solver
+    descent: {initial_step: 0.1}
+    tool_offset: {translation: [0.0, 0.0, 0.05], rotation: !Rpy {deg: [0, 0, 90]}}
+    restarts: 8
+    seed: 0
+    workers: null        # null: one process per core
+    keyframes: 40        # null: search on every frame, cold
+    starts: [[0.4, -0.2, 0.8]]   # also start here, [x m, y m, yaw rad] (default: none)
+"""
+
+# No `from __future__ import annotations` here: Drake's YAML reader needs the
+# fields' real types.
+
+import math
+import numbers
+import os
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
+import yaml
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform
+
+from drake_collab._files import atomic_write
+from drake_collab.exceptions import ConfigError, InvalidInputError
+from drake_collab.geometry.placement import PlacementBounds
+from drake_collab.schema.batch_ik import BatchIkConfig
+from drake_collab.schema.cell import Cell
+from drake_collab.schema.clearance import ClearanceConfig
+from drake_collab.schema.robot_source import RobotSource
+from drake_collab.schema.solvers import DescentConfig, IkConfig, placement_ik_config
+from drake_collab.schema.weights import CostWeights
+
+__all__ = ["METHODS", "BoundsConfig", "Scenario", "load_scenario", "save_scenario"]
+
+METHODS = ("default", "paper")
+
+
+@dataclass
+class BoundsConfig:
+    """The search box: x, y [m] and yaw [rad] as [lo, hi] pairs (yaw over 2π: free)."""
+
+    x: list[float] = field(default_factory=lambda: [-1.5, 1.5])
+    y: list[float] = field(default_factory=lambda: [-1.5, 1.5])
+    yaw: list[float] = field(default_factory=lambda: [-math.pi, math.pi])
+
+    def to_bounds(self) -> PlacementBounds:
+        """The :class:`~drake_collab.PlacementBounds` these numbers describe."""
+        try:
+            return PlacementBounds(x=_pair(self.x), y=_pair(self.y), yaw=_pair(self.yaw))
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"bounds: {err}") from err
+
+    @classmethod
+    def from_bounds(cls, bounds: PlacementBounds) -> "BoundsConfig":
+        return cls(x=list(bounds.x), y=list(bounds.y), yaw=list(bounds.yaw))
+
+
+def _pair(values: list[float]) -> tuple[float, float]:
+    if len(values) != 2:
+        raise ConfigError(f"bounds need [lo, hi], got {values!r}")
+    return float(values[0]), float(values[1])
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+@dataclass
+class Scenario:
+    """One placement problem's settings (see the module docstring for the YAML form).
+
+    Attributes:
+        robot: which robot (a shipped name, or a model URL with its packages and
+            end-effector frame); None for a robot built in code
+            (``Robot.from_plant``), which a result cannot rebuild by itself.
+        cell: the robot's surroundings (tables, boxes, walls); None: an empty cell.
+        weights: the cost's α's.
+        bounds: the search box; None: :func:`~drake_collab.search.optimizer.default_bounds`.
+        ik: the soft-IK objective (weights, tolerances) and Drake IK's settings.
+        batch: the batched solver's settings (iterations, tolerance, ...).
+        descent: the descent's settings.
+        tool_offset: X_EH, the demonstrated wrist frame H in the end-effector frame
+            E (translation [m], rotation); None: H = E.
+        z_offset: fixed height [m] added to the demonstration.
+        x_center: workspace centre p_W [m]; None: the robot's shoulder.
+        method: ``"default"`` or ``"paper"``.
+        restarts: random starts (≥ 1); seed: their seed (≥ 0).
+        workers: processes the restarts are shared among; None: one per core.
+        max_iterations: descent iterations per restart at most (≥ 0).
+        keyframes: frames of the search stage (≥ 2); None: no search stage.
+        refine: restarts finished on every frame after the search stage (≥ 1).
+        starts: placements the search starts from besides the random restarts,
+            each [x m, y m, yaw rad] inside the bounds (a take's own θ*, say,
+            for one placement of several takes); each is finished on every frame.
+        clearance: the margins kept from the cell and the partner, the handover zone.
+    """
+
+    robot: RobotSource | None = field(default_factory=RobotSource)
+    cell: Cell | None = None
+    weights: CostWeights = field(default_factory=CostWeights)
+    bounds: BoundsConfig | None = None
+    ik: IkConfig = field(default_factory=placement_ik_config)
+    batch: BatchIkConfig = field(default_factory=BatchIkConfig)
+    descent: DescentConfig = field(default_factory=DescentConfig)
+    tool_offset: Transform | None = None
+    z_offset: float = 0.0
+    x_center: list[float] | None = None
+    method: str = "default"
+    restarts: int = 8
+    seed: int = 0
+    workers: int | None = None
+    max_iterations: int = 100
+    keyframes: int | None = 40
+    refine: int = 2
+    starts: list[list[float]] = field(default_factory=list)
+    clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
+
+    def validate(self) -> "Scenario":
+        """Raise :class:`ConfigError` naming the first bad field; return self."""
+        sections: dict[str, type] = {
+            "weights": CostWeights,
+            "ik": IkConfig,
+            "batch": BatchIkConfig,
+            "descent": DescentConfig,
+            "clearance": ClearanceConfig,
+        }
+        for name, kind in sections.items():
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise ConfigError(
+                    f"{name} must be a {kind.__name__} section (a mapping), got {value!r}"
+                )
+            value.validate()  # type: ignore[attr-defined]
+        for name, kind in (("robot", RobotSource), ("cell", Cell), ("bounds", BoundsConfig)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                raise ConfigError(f"{name} must be a mapping or null, got {value!r}")
+        if self.robot is not None:
+            self.robot.validate()
+        if self.cell is not None:
+            self.cell.validate()
+        if self.bounds is not None:
+            self.bounds.to_bounds()
+        if self.ik.mode != "soft":
+            raise ConfigError("ik.mode must be 'soft': the placement cost uses soft IK")
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
+        counts = {
+            "restarts": (self.restarts, 1),
+            "seed": (self.seed, 0),
+            "max_iterations": (self.max_iterations, 0),
+            "refine": (self.refine, 1),
+        }
+        for name, (value, least) in counts.items():
+            if not _is_int(value) or value < least:
+                raise ConfigError(f"{name} must be an integer >= {least}, got {value!r}")
+        if self.seed >= 2**63:
+            raise ConfigError(f"seed must be below 2**63, got {self.seed}")
+        for name, least in (("workers", 1), ("keyframes", 2)):
+            value = getattr(self, name)
+            if value is not None and (not _is_int(value) or value < least):
+                raise ConfigError(f"{name} must be an integer >= {least} or null, got {value!r}")
+        if not _is_real(self.z_offset) or not math.isfinite(self.z_offset):
+            raise ConfigError(f"z_offset must be a finite number [m], got {self.z_offset!r}")
+        if self.x_center is not None:
+            center = np.asarray(self.x_center, dtype=object)
+            if center.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in center):
+                raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center!r}")
+        if self.tool_offset is not None:
+            self.tool_offset_transform()
+        if not isinstance(self.starts, list):
+            raise ConfigError(f"starts must be a list of [x, y, yaw], got {self.starts!r}")
+        for k, start in enumerate(self.starts):
+            values = np.asarray(start, dtype=object)
+            if values.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in values):
+                raise ConfigError(
+                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {start!r}"
+                )
+        return self
+
+    # ----------------------------------------------------------- conversions
+    def tool_offset_transform(self) -> RigidTransform | None:
+        """X_EH as a ``RigidTransform`` (None: no offset)."""
+        if self.tool_offset is None:
+            return None
+        if not isinstance(self.tool_offset, Transform):
+            raise ConfigError(f"tool_offset must be a Transform mapping, got {self.tool_offset!r}")
+        if self.tool_offset.base_frame not in (None, ""):
+            raise ConfigError(
+                "tool_offset is X_EH in the end-effector frame; leave its base_frame empty, "
+                f"got {self.tool_offset.base_frame!r}"
+            )
+        try:
+            if not self.tool_offset.IsDeterministic():
+                raise ConfigError("tool_offset must be deterministic (no random distributions)")
+            X = self.tool_offset.GetDeterministicValue()
+        except (RuntimeError, TypeError, ValueError) as err:
+            raise ConfigError(f"tool_offset: {err}") from err
+        if not np.all(np.isfinite(X.GetAsMatrix4())):
+            raise ConfigError("tool_offset must be finite")
+        return X
+
+    def placement_bounds(self) -> PlacementBounds | None:
+        """The search box (None: the default box around the robot)."""
+        return None if self.bounds is None else self.bounds.to_bounds()
+
+    def with_overrides(self, **overrides: object) -> "Scenario":
+        """A copy with the given fields replaced (unknown names are an error)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigError(f"Scenario has no field(s) {unknown}; fields are {sorted(known)}")
+        return replace(self, **overrides)  # type: ignore[arg-type]
+
+    def to_yaml(self) -> str:
+        """The scenario as YAML text (what :func:`save_scenario` writes)."""
+        text = yaml_dump_typed(self)
+        # Drake's writer leaves out a None; where the default is not None
+        # (keyframes), leaving it out would read back as the default.
+        defaults = Scenario()
+        for f in fields(self):
+            if getattr(self, f.name) is None and getattr(defaults, f.name) is not None:
+                text += f"{f.name}: null\n"
+        return text
+
+    @classmethod
+    def from_yaml(cls, text: str, *, source: str = "scenario") -> "Scenario":
+        """Parse and validate YAML text; errors name ``source`` (a file name, say)."""
+        return parse_typed_yaml(text, cls, source=source, what="scenario")
+
+    def canonical(self) -> "Scenario":
+        """This scenario after one trip through YAML: exactly what a result stores.
+
+        The tool offset's rotation is written as roll-pitch-yaw degrees; running
+        the canonical form makes a rerun from a saved result bit-identical.
+        """
+        return Scenario.from_yaml(self.validate().to_yaml())
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def _which_key(schema: type, text: str, err: BaseException) -> str:
+    """Drake's loader often does not say where a value is wrong: find the top-level key."""
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as syntax:
+        return f"YAML syntax error: {_one_line(syntax)}"
+    if document is not None and not isinstance(document, dict):
+        return (
+            f"the file must be a mapping of settings (key: value), got a {type(document).__name__}"
+        )
+    for key, value in (document or {}).items():
+        try:
+            yaml_load_typed(schema=schema, data=yaml.safe_dump({key: value}))
+        except Exception as key_err:  # noqa: BLE001
+            return f"key '{key}': {_one_line(key_err)}"
+    return _one_line(err)
+
+
+_Typed = TypeVar("_Typed")
+
+
+def parse_typed_yaml(text: str, schema: type[_Typed], *, source: str, what: str) -> _Typed:
+    """``text`` read into the dataclass ``schema`` and validated (its ``validate()``).
+
+    Errors are :class:`ConfigError` naming ``source`` and, where Drake's reader
+    does not say, the top-level key.
+    """
+    try:
+        value = yaml_load_typed(schema=schema, data=text)
+    except Exception as err:  # noqa: BLE001 - Drake and PyYAML raise many kinds
+        raise ConfigError(f"{source}: not a valid {what}: {_which_key(schema, text, err)}") from err
+    try:
+        return value.validate()
+    except ConfigError as err:
+        raise ConfigError(f"{source}: {err}") from err
+
+
+def load_typed_yaml(path: str | os.PathLike[str], schema: type[_Typed], *, what: str) -> _Typed:
+    """A YAML file read into the dataclass ``schema`` and validated; errors name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such {what}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text (UTF-8) YAML file") from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror})") from err
+    if "\x00" in text:
+        raise ConfigError(f"{path}: not a text YAML file (it holds NUL bytes)")
+    return parse_typed_yaml(text, schema, source=str(path), what=what)
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read a scenario YAML file; unknown keys and bad values are errors naming the file."""
+    return load_typed_yaml(path, Scenario, what="scenario file")
+
+
+def save_scenario(
+    scenario: Scenario, path: str | os.PathLike[str], *, overwrite: bool = False
+) -> Path:
+    """Write a scenario as YAML (refuses to replace an existing file unless told)."""
+    text = scenario.validate().to_yaml()
+    try:
+        return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"),
+                            overwrite=overwrite)  # fmt: skip
+    except ConfigError:
+        raise
+    except InvalidInputError as err:
+        raise ConfigError(str(err)) from err
