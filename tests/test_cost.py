@@ -17,7 +17,7 @@ from drake_collab import (
     PlacementCost,
     Trajectory,
 )
-from drake_collab.cost.placement_cost import joint_limit_term
+from drake_collab.cost.builtin import joint_limit_term
 from drake_collab.exceptions import NotFittedError
 from drake_collab.geometry.rotations import quaternion_angle
 

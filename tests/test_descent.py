@@ -24,7 +24,7 @@ class Function:
     def breakdown(self, theta):
         self.evaluations += 1
         total = float(self.value(np.asarray(theta, float)))
-        return CostBreakdown(total, total, 0.0, 0.0, 0.0, 0.0), self.grad(np.asarray(theta, float))
+        return CostBreakdown({"accuracy": total}), self.grad(np.asarray(theta, float))
 
     def accept(self, breakdown):
         pass

@@ -1,4 +1,4 @@
-"""The placement cost φ(θ) = φ_acc + φ_orient + φ_hum + φ_joints + φ_ws (the paper's Eq. 3–6).
+"""The placement cost φ(θ): a sum of terms, the paper's five (Eq. 3–6) first.
 
 For a placement θ = (x, y, yaw) the demonstration is moved rigidly in the
 floor plane; the robot's part is solved by soft IK frame by frame and
@@ -11,16 +11,19 @@ floor plane; the robot's part is solved by soft IK frame by frame and
                (Ω_max,j half the range of joint j, Δ_Ω,nj the distance of q_nj to its
                nearer limit: 0 at mid-range, 1 at a limit)
 * workspace    α_ws · Σ_n ‖x_n − x_center‖² [m²]
+
+then the comfort wall, the tempo and the clearance terms, then the user's own
+(:class:`~drake_collab.cost.terms.CostTerm`); each term is in :mod:`drake_collab.cost.builtin`.
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import numpy.typing as npt
 from pydrake.math import RigidTransform
-from scipy.spatial.transform import Rotation
 
 from drake_collab.batch import (
     BatchIkResult,
@@ -29,7 +32,18 @@ from drake_collab.batch import (
     solve_trajectory_batch,
 )
 from drake_collab.batch.clearance import ClearanceApproximation, Obstacles, Penalty
-from drake_collab.cost.breakdown import CostBreakdown
+from drake_collab.cost.breakdown import BUILTIN_TERMS, CostBreakdown
+from drake_collab.cost.builtin import (
+    AccuracyTerm,
+    ClearanceTerm,
+    ComfortTerm,
+    HumanTerm,
+    JointLimitTerm,
+    OrientationTerm,
+    TempoTerm,
+    WorkspaceTerm,
+)
+from drake_collab.cost.terms import CostContext, CostTerm
 from drake_collab.drake.clearance import (
     PartnerGeometry,
     exempt_link_frames,
@@ -45,7 +59,7 @@ from drake_collab.exceptions import (
     NotFittedError,
 )
 from drake_collab.geometry.placement import Placement
-from drake_collab.geometry.rotations import matrix_to_quaternion, quaternion_angle
+from drake_collab.geometry.rotations import matrix_to_quaternion
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
@@ -71,58 +85,42 @@ class OptimisedPlacement(Protocol):
     def placed_demo(self) -> CollaborativeDemo: ...
 
 
+# The order in which the built-in terms' gradients have always been summed.
+_GRADIENT_ORDER = (
+    "accuracy", "orientation", "joints", "workspace", "human", "comfort", "tempo", "clearance",
+)  # fmt: skip
+
+
+def check_terms(terms: Sequence[CostTerm]) -> tuple[CostTerm, ...]:
+    """The user's cost terms, checked: each a :class:`CostTerm` with a name of its own."""
+    if isinstance(terms, CostTerm) or isinstance(terms, str | bytes):
+        raise InvalidInputError("terms must be a sequence of CostTerm objects, e.g. terms=[term]")
+    checked = tuple(terms)
+    seen = set(BUILTIN_TERMS) | {"total"}
+    for k, term in enumerate(checked):
+        if not isinstance(term, CostTerm):
+            raise InvalidInputError(
+                f"terms[{k}] must have a 'name' and an evaluate(context) -> (value, dφ/dθ) "
+                f"method (drake_collab.CostTerm), got a {type(term).__name__}"
+            )
+        name = term.name
+        if not isinstance(name, str) or not name.isidentifier():
+            raise InvalidInputError(
+                f"terms[{k}].name must be an identifier (it names a column), got {name!r}"
+            )
+        if name in seen:
+            raise InvalidInputError(
+                f"terms[{k}].name {name!r} is taken (built-in terms: {', '.join(BUILTIN_TERMS)})"
+            )
+        seen.add(name)
+    return checked
+
+
 __all__ = [
     "PlacementCost",
+    "check_terms",
     "check_workspace_model",
-    "joint_limit_term",
 ]
-
-
-def _path_velocity(q: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """q̇ (N, n) of a path q (N, n) at ``times`` (N,) [s]: central differences, one-sided ends."""
-    v = np.empty_like(q)
-    v[1:-1] = (q[2:] - q[:-2]) / (times[2:] - times[:-2])[:, None]
-    v[0] = (q[1] - q[0]) / (times[1] - times[0])
-    v[-1] = (q[-1] - q[-2]) / (times[-1] - times[-2])
-    return v
-
-
-def _path_velocity_transpose(g: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Dᵀg for the linear map q ↦ q̇ = D q of :func:`_path_velocity`: the chain rule's step."""
-    out = np.zeros_like(g)
-    span = (times[2:] - times[:-2])[:, None]
-    out[2:] += g[1:-1] / span
-    out[:-2] -= g[1:-1] / span
-    first, last = times[1] - times[0], times[-1] - times[-2]
-    out[1] += g[0] / first
-    out[0] -= g[0] / first
-    out[-1] += g[-1] / last
-    out[-2] -= g[-1] / last
-    return out
-
-
-def joint_limit_term(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Per-frame Σ_j ((Ω_max,j − Δ_Ω,nj) / Ω_max,j)² for q (N, n) [rad].
-
-    Ω_max − Δ_Ω = |q − mid| for q inside the limits, so the term is
-    Σ_j ((q_j − mid_j) / half_range_j)². Joints without finite limits add 0.
-    """
-    ratio, _ = _joint_limit_ratio(robot, q)
-    return np.sum(ratio**2, axis=1)
-
-
-def _joint_limit_ratio(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(Ω_max − Δ_Ω)/Ω_max per frame and joint (0 for unlimited joints), and its
-    derivative with respect to q: sign(q − mid)/Ω_max inside the limits."""
-    q = np.atleast_2d(q)
-    lo, hi = robot.lower_limits, robot.upper_limits
-    finite = np.isfinite(lo) & np.isfinite(hi)
-    omega_max = np.where(finite, 0.5 * (hi - lo), 1.0)
-    delta = np.where(finite, np.minimum(q - lo, hi - q), omega_max)
-    ratio = (omega_max - delta) / omega_max
-    mid = np.where(finite, 0.5 * (hi + lo), 0.0)
-    slope = np.where(finite, np.sign(q - mid) / omega_max, 0.0)
-    return ratio, slope
 
 
 def check_workspace_model(workspace_model: object) -> None:
@@ -172,6 +170,11 @@ class PlacementCost:
         x_center: p_W [m] of the workspace centre (default: ``robot.workspace_center``).
         z_offset: fixed height [m] added to the demonstration (demo table vs cell
             table); never optimised.
+        cell: the cell whose geometry the arm keeps clear of (None: no cell).
+        clearance: the clearance margins (default ``ClearanceConfig()``).
+        terms: the user's own :class:`~drake_collab.cost.terms.CostTerm` s, added to
+            the built-in ones (each with a name of its own); they appear by name in
+            every breakdown and result.
     """
 
     def __init__(
@@ -188,6 +191,7 @@ class PlacementCost:
         z_offset: float = 0.0,
         cell: Cell | None = None,
         clearance: ClearanceConfig | None = None,
+        terms: Sequence[CostTerm] = (),
     ) -> None:
         if not isinstance(demo, CollaborativeDemo):
             raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
@@ -232,6 +236,22 @@ class PlacementCost:
         )
         self.evaluations = 0
         self.frame_solves = 0
+        self._human = HumanTerm(self.weights, workspace_model)
+        self._comfort = ComfortTerm(self.weights, workspace_model)
+        self._tempo = TempoTerm(self.weights, robot)
+        self.user_terms: tuple[CostTerm, ...] = check_terms(terms)
+        # The terms of φ in the order they are summed (BUILTIN_TERMS, then the user's).
+        self.terms: tuple[CostTerm, ...] = (
+            AccuracyTerm(self.weights),
+            OrientationTerm(self.weights, enabled=self.uses_orientation),
+            self._human,
+            JointLimitTerm(self.weights, robot),
+            WorkspaceTerm(self.weights, self.x_center),
+            self._comfort,
+            self._tempo,
+            ClearanceTerm(self.weights, self._penalty_if_weighed),
+            *self.user_terms,
+        )
 
     @property
     def clearance_approximation(self) -> ClearanceApproximation | None:
@@ -262,6 +282,12 @@ class PlacementCost:
         return partner_geometry(
             placed.human, bodies=bodies, hand_radius=self.clearance_config.hand_radius
         )
+
+    def _penalty_if_weighed(
+        self, placed: CollaborativeDemo, q: np.ndarray
+    ) -> tuple[Penalty, PartnerGeometry | None] | None:
+        """The clearance penalty for the clearance term (None: clearance is not weighed)."""
+        return self._penalty(placed, q) if self.clearance_approximation is not None else None
 
     def _penalty(
         self, placed: CollaborativeDemo, q: np.ndarray
@@ -457,46 +483,41 @@ class PlacementCost:
 
     def human_value(self, x_star: np.ndarray) -> float:
         """−α_hum·density (or −α_hum·log density) at the human start x* [m]."""
-        point = np.asarray(x_star, dtype=float)[None, :]
-        if self.weights.human_term == "density":
-            return -self.weights.human * float(self.workspace_model.density(point)[0])
-        # A Gaussian mixture's log density (log-sum-exp) is finite everywhere and
-        # falls quadratically far from the modes, so its gradient never vanishes.
-        return -self.weights.human * float(self.workspace_model.log_density(point)[0])
+        return self._human.value_at(x_star)
 
-    def breakdown(self, placed: CollaborativeDemo, ik: TrajectoryIkResult) -> CostBreakdown:
-        """The cost terms of a placed demonstration and the IK answer for it."""
-        w = self.weights
-        targets = placed.robot.positions
-        accuracy = w.accuracy * float(np.sum((targets - ik.reached_positions) ** 2))
-        orientation = 0.0
-        if self.uses_orientation:
-            assert placed.robot.quaternions is not None  # uses_orientation says so
-            angles = quaternion_angle(placed.robot.quaternions, ik.reached_quaternions)
-            orientation = w.orientation * float(np.sum(angles**2))
-        human = self.human_value(placed.human.positions[0])
-        comfort = self.comfort_value(placed.human.positions[0])[0]
-        joints = w.joints * float(np.sum(joint_limit_term(self.robot, ik.q)))
-        workspace = w.workspace * float(np.sum((targets - self.x_center) ** 2))
-        tempo = self.tempo_value(ik.q)[0]
-        clearance = self.clearance_value(placed, ik.q)
-        total = accuracy + orientation + human + joints + workspace + comfort + tempo + clearance
-        return CostBreakdown(
-            total, accuracy, orientation, human, joints, workspace, ik, comfort, tempo, clearance
-        )
+    def context(
+        self, theta: Placement, placed: CollaborativeDemo, ik: TrajectoryIkResult
+    ) -> CostContext:
+        """What the terms see at θ, without the sensitivities (no gradient)."""
+        return CostContext(theta=theta, placed=placed, ik=ik, dq_dtheta=None, times=self.demo.times)
+
+    def breakdown(
+        self, placed: CollaborativeDemo, ik: TrajectoryIkResult, *, theta: Placement
+    ) -> CostBreakdown:
+        """The cost terms of the demonstration placed by ``theta`` and the IK answer for it."""
+        return self._evaluate_terms(self.context(theta, placed, ik))[0]
+
+    def _evaluate_terms(self, context: CostContext) -> tuple[CostBreakdown, np.ndarray]:
+        """Every term at ``context``: the breakdown, and dφ/dθ where the context has dq/dθ."""
+        values: dict[str, float] = {}
+        grads: dict[str, np.ndarray] = {}
+        for term in self.terms:
+            value, grad = term.evaluate(context)
+            values[term.name] = value
+            grads[term.name] = grad
+        breakdown = CostBreakdown(values, ik=context.ik)
+        if not context.with_gradient:
+            return breakdown, np.zeros(3)
+        gradient = np.zeros(3)
+        # The built-in terms' gradients are summed in the order they always were (so
+        # answers stay the same to the bit), then the user's terms in theirs.
+        for name in (*_GRADIENT_ORDER, *(t.name for t in self.user_terms)):
+            gradient += np.asarray(grads[name], dtype=float)
+        return breakdown, gradient
 
     def tempo_value(self, q: np.ndarray) -> tuple[float, np.ndarray]:
         """α_tempo·Σ max(0, |q̇|/q̇max − 1)² of the joint path q (N, n) [rad] and d/dq (N, n)."""
-        w = self.weights
-        if w.tempo == 0 or len(q) < 2:
-            return 0.0, np.zeros_like(q)
-        speed = _path_velocity(q, self.demo.times)
-        ratio = np.abs(speed) / self.robot.velocity_limits
-        excess = np.maximum(ratio - 1.0, 0.0)
-        d_speed = 2.0 * w.tempo * excess * np.sign(speed) / self.robot.velocity_limits
-        return w.tempo * float(np.sum(excess**2)), _path_velocity_transpose(
-            d_speed, self.demo.times
-        )
+        return self._tempo.value_of_path(q, self.demo.times)
 
     def comfort_value(self, x_star: np.ndarray) -> tuple[float, np.ndarray]:
         """α_comfort·max(0, d − r)² at the human start x* [m] and its gradient (3,) [1/m].
@@ -504,14 +525,7 @@ class PlacementCost:
         d is the Mahalanobis distance [σ] of x* to the nearest component of the
         workspace model (models without ``mahalanobis_with_gradient`` add 0).
         """
-        w = self.weights
-        if w.comfort == 0 or not hasattr(self.workspace_model, "mahalanobis_with_gradient"):
-            return 0.0, np.zeros(3)
-        d, grad_d = self.workspace_model.mahalanobis_with_gradient(
-            np.asarray(x_star, dtype=float)[None, :]
-        )
-        excess = max(float(d[0]) - w.comfort_radius, 0.0)
-        return w.comfort * excess**2, 2.0 * w.comfort * excess * np.asarray(grad_d[0])
+        return self._comfort.value_at(x_star)
 
     def human_comfort(self, placed: CollaborativeDemo) -> float:
         """Mahalanobis distance [σ] of the placed human start to the nearest component.
@@ -542,7 +556,7 @@ class PlacementCost:
         placed = self.placed(theta)
         ik = self.solve_ik(placed, q_init=q_init, backend=backend)
         self.evaluations += 1
-        return self.breakdown(placed, ik)
+        return self.breakdown(placed, ik, theta=theta)
 
     def evaluate_with_gradient(
         self, theta: Placement | npt.ArrayLike, *, q_init: np.ndarray | None = None
@@ -563,92 +577,21 @@ class PlacementCost:
         self.evaluations += 1
         answer = self._batch_answer(part.positions, quats, q_init, True)
         ik = self._as_trajectory_result(answer)
-        breakdown = self.breakdown(placed, ik)
-        return breakdown, self._gradient(theta, placed, ik, answer)
-
-    def _gradient(
-        self,
-        theta: Placement,
-        placed: CollaborativeDemo,
-        ik: TrajectoryIkResult,
-        answer: BatchIkResult,
-    ) -> np.ndarray:
-        w = self.weights
-        origin = np.array([theta.x, theta.y, 0.0])
-        targets = placed.robot.positions
-        # d p*/dθ (N, 3, 3): translation columns, and ẑ × (p* − origin) for yaw.
-        dp = np.zeros((len(targets), 3, 3))
-        dp[:, 0, 0] = dp[:, 1, 1] = 1.0
-        dp[:, 0, 2] = -(targets[:, 1] - origin[1])
-        dp[:, 1, 2] = targets[:, 0] - origin[0]
-        # The target orientations turn about world z with yaw: δω* = ẑ δyaw.
+        base = self.context(theta, placed, ik)
+        # dq/dθ (N, n, 3): through the targets' positions, and their orientations,
+        # which turn about world z with yaw (δω* = ẑ δyaw).
         assert answer.dq_dp is not None and answer.jacobian is not None  # sensitivities=True
-        dq = np.einsum("nik,nkj->nij", answer.dq_dp, dp)
+        dq = np.einsum("nik,nkj->nij", answer.dq_dp, base.dtargets_dtheta)
         if self.uses_orientation:
             assert answer.dq_domega is not None
             dq[:, :, 2] += answer.dq_domega[:, :, 2]
-        J_w, J_v = answer.jacobian[:, :3, :], answer.jacobian[:, 3:, :]
-        d_reached = np.einsum("nik,nkj->nij", J_v, dq)
-        error = targets - ik.reached_positions
-        grad = 2.0 * w.accuracy * np.einsum("ni,nij->j", error, dp - d_reached)
-        if self.uses_orientation:
-            # d(angle²) = 2 rᵀ (δω_reached − δω*), r = log(R_reached R*ᵀ) in world.
-            R_target = Rotation.from_quat(placed.robot.quaternions, scalar_first=True)
-            R_reached = Rotation.from_matrix(answer.reached_rotations)
-            r = (R_reached * R_target.inv()).as_rotvec()
-            d_omega = np.einsum("nik,nkj->nij", J_w, dq)
-            d_omega[:, 2, 2] -= 1.0
-            grad += 2.0 * w.orientation * np.einsum("ni,nij->j", r, d_omega)
-        ratio, d_ratio = _joint_limit_ratio(self.robot, ik.q)
-        grad += w.joints * np.einsum("ni,nij->j", 2.0 * ratio * d_ratio, dq)
-        grad += 2.0 * w.workspace * np.einsum("ni,nij->j", targets - self.x_center, dp)
-        x_star = placed.human.positions[0]
-        dx_star = np.array(
-            [
-                [1.0, 0.0, -(x_star[1] - origin[1])],
-                [0.0, 1.0, x_star[0] - origin[0]],
-                [0.0, 0.0, 0.0],
-            ]
+        context = replace(
+            base,
+            dq_dtheta=dq,
+            jacobian=answer.jacobian,
+            reached_rotations=answer.reached_rotations,
         )
-        grad_log = self.workspace_model.log_density_gradient(x_star[None])[0]
-        if self.weights.human_term == "density":
-            grad_log = grad_log * float(self.workspace_model.density(x_star[None])[0])
-        grad -= w.human * grad_log @ dx_star
-        grad += self.comfort_value(x_star)[1] @ dx_star
-        if w.tempo:
-            d_tempo = self.tempo_value(ik.q)[1]
-            grad += np.einsum("ni,nij->j", d_tempo, dq)
-        if self.clearance_approximation is not None:
-            grad += self._clearance_gradient(theta, placed, ik.q, dq, origin)
-        return grad
-
-    def _clearance_gradient(
-        self,
-        theta: Placement,
-        placed: CollaborativeDemo,
-        q: np.ndarray,
-        dq: np.ndarray,
-        origin: np.ndarray,
-    ) -> np.ndarray:
-        """dφ_clear/dθ: through the IK answers (d/dq · dq/dθ) and the placed partner."""
-        penalty, partner = self._penalty(placed, q)
-        alpha = self.weights.clearance
-        grad = alpha * np.einsum("ni,nij->j", penalty.d_dq, dq)
-        if partner is not None:
-            # A partner point p lands at Rz(yaw)·p_D + (x, y): dp/dθ = [I₂ | ẑ × (p − origin)].
-            for d_points, points in (
-                (penalty.d_dsphere_centers, partner.sphere_centers),
-                (penalty.d_dcapsule_ends, partner.capsule_ends),
-            ):
-                if d_points.size == 0:
-                    continue
-                d, p = d_points.reshape(-1, 3), points.reshape(-1, 3)
-                grad[0] += alpha * d[:, 0].sum()
-                grad[1] += alpha * d[:, 1].sum()
-                grad[2] += alpha * float(
-                    np.sum(-d[:, 0] * (p[:, 1] - origin[1]) + d[:, 1] * (p[:, 0] - origin[0]))
-                )
-        return grad
+        return self._evaluate_terms(context)
 
     def __call__(self, theta: Placement | npt.ArrayLike) -> float:
         return self.evaluate(theta).total

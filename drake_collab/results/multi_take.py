@@ -7,7 +7,6 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -149,8 +148,14 @@ class MultiTakeResult:
             records.append(record)
         first = records[0]
         try:
-            terms: dict[str, Any] = {k: float(first["cost"][k]) for k in COST_TERMS}
-            summed = CostBreakdown(**terms)
+            stored = first["cost"]
+            missing = [k for k in COST_TERMS if k not in stored]
+            if missing:
+                raise KeyError(", ".join(missing))
+            summed = CostBreakdown(
+                {k: float(v) for k, v in stored.items() if k != "total"},
+                total=float(stored["total"]),
+            )
             best = int(first["best_restart"])
         except (KeyError, TypeError, ValueError) as err:
             raise DataFormatError(

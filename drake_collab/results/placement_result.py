@@ -8,7 +8,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -422,12 +422,13 @@ class PlacementResult:
         cost_terms = meta.get("cost")
         if not isinstance(cost_terms, dict) or any(k not in cost_terms for k in _TERMS):
             raise DataFormatError(f"'cost' must hold the terms {list(_TERMS)}", path=path)
-        terms: dict[str, Any] = {
-            k: fields_.number(cost_terms[k], f"cost.{k}")
-            for k in (*_TERMS, *_OPTIONAL_TERMS)
-            if k in cost_terms
+        # The built-in terms, then any other (a user's CostTerm, recorded by name).
+        names = [*_TERMS, *_OPTIONAL_TERMS]
+        names += [k for k in cost_terms if k not in names]
+        terms: dict[str, float] = {
+            k: fields_.number(cost_terms[k], f"cost.{k}") for k in names if k in cost_terms
         }
-        cost = CostBreakdown(**terms)
+        cost = CostBreakdown({k: v for k, v in terms.items() if k != "total"}, total=terms["total"])
         theta = np.asarray(meta.get("theta"), dtype=object)
         if theta.shape != (3,) or not all(_finite_number(v) for v in theta):
             raise DataFormatError("'theta' must be 3 finite numbers (x, y, yaw)", path=path)
