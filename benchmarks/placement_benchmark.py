@@ -45,7 +45,7 @@ def run(method: str, demo, model, robot, *, restarts: int, max_iterations: int, 
     result = optimize_placement(
         demo,
         model,
-        robot,
+        robot=robot,
         restarts=restarts,
         seed=0,
         method=method,

@@ -75,7 +75,7 @@ def run(demo, model, scenario, robot) -> dict:
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = optimize_placement(demo, model, robot, scenario=scenario, progress=False)
+        result = optimize_placement(demo, model, robot=robot, scenario=scenario, progress=False)
     seconds = time.perf_counter() - start
     margin = result.joint_margin
     frame, joint = np.unravel_index(int(np.argmin(margin)), margin.shape)

@@ -82,7 +82,7 @@ def _quat(wxyz):
 @pytest.fixture(scope="module")
 def outsider(iiwa):
     demo, model, human_start = _outsider_handover()
-    result = optimize_placement(demo, model, iiwa, restarts=4, seed=0, max_iterations=40,
+    result = optimize_placement(demo, model, robot=iiwa, restarts=4, seed=0, max_iterations=40,
                                 progress=False)  # fmt: skip
     return demo, model, human_start, result
 
@@ -145,7 +145,7 @@ def test_make_demos_handover_meets_the_requirements(iiwa):
     model = HumanWorkspaceModel(random_state=0).fit(
         synthetic.workspace_recording(cell, num_points=1000, seed=0)
     )
-    result = optimize_placement(demo, model, iiwa, restarts=2, seed=0, cell=cell,
+    result = optimize_placement(demo, model, robot=iiwa, restarts=2, seed=0, cell=cell,
                                 progress=False)  # fmt: skip
     retiming = _check_requirements(result, iiwa)
     assert retiming.slowdown >= 1.0 - 1e-9
@@ -164,7 +164,8 @@ def test_the_real_kth_handover_places_in_both_cells_and_both_roles(realdata, iiw
             synthetic.workspace_recording(cell, num_points=1000, seed=0)
         )
         ranked = optimize_roles(
-            demo, model, iiwa, cell=cell, restarts=2, seed=0, max_iterations=40, progress=False,
+            demo, model, robot=iiwa, cell=cell, restarts=2, seed=0, max_iterations=40,
+            progress=False,
             # People hand over faster than a KUKA joint turns: the tempo term keeps
             # a timing Toppra can find (without it: none at 30 Hz, BUILD_NOTES).
             weights=CostWeights(tempo=1.0),
@@ -186,7 +187,7 @@ def table_under_the_blind_optimum(iiwa):
     from drake_collab.schema.cell import Table
 
     demo, model, _ = _outsider_handover()
-    blind = optimize_placement(demo, model, iiwa, restarts=3, seed=0, max_iterations=40,
+    blind = optimize_placement(demo, model, robot=iiwa, restarts=3, seed=0, max_iterations=40,
                                weights=replace(CostWeights(), clearance=0.0),
                                progress=False)  # fmt: skip
     path = blind.placed_demo.robot.positions
@@ -203,7 +204,7 @@ def test_the_default_moves_off_a_table_the_blind_optimum_goes_through(
     from drake_collab.report.site import write_report
 
     demo, model, blind, cell = table_under_the_blind_optimum
-    aware = optimize_placement(demo, model, iiwa, cell=cell, restarts=3, seed=0,
+    aware = optimize_placement(demo, model, robot=iiwa, cell=cell, restarts=3, seed=0,
                                max_iterations=40, progress=False)  # fmt: skip
     assert aware.reachable.all()
     assert aware.clearance is not None and aware.clearance.min() >= 0.05 - 1e-3
@@ -212,7 +213,7 @@ def test_the_default_moves_off_a_table_the_blind_optimum_goes_through(
     t = blind.theta
     near = PlacementBounds(x=(t.x - 0.01, t.x + 0.01), y=(t.y - 0.01, t.y + 0.01),
                            yaw=(t.yaw - 0.01, t.yaw + 0.01))  # fmt: skip
-    paper = optimize_placement(demo, model, iiwa, cell=cell, method="paper", bounds=near,
+    paper = optimize_placement(demo, model, robot=iiwa, cell=cell, method="paper", bounds=near,
                                restarts=1, max_iterations=2, progress=False)  # fmt: skip
     assert paper.clearance is not None and paper.clearance.min() < 0.0
     assert "below the 5 cm margin" in paper.summary()

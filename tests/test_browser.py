@@ -85,7 +85,9 @@ def result_html(iiwa, tmp_path_factory):
     from test_visualization import tiny_problem
 
     demo, model = tiny_problem(iiwa)
-    result = optimize_placement(demo, model, iiwa, restarts=1, max_iterations=3, progress=False)
+    result = optimize_placement(
+        demo, model, robot=iiwa, restarts=1, max_iterations=3, progress=False
+    )
     meshcat = viz.start_meshcat()
     viz.show_result(meshcat, result, robot=iiwa, workspace_model=model, cell=Cell.table_left())
     return viz.export_html(meshcat, tmp_path_factory.mktemp("browser") / "result.html")

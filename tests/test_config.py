@@ -10,7 +10,7 @@ import pytest
 from pydrake.common.schema import Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from drake_collab import ConfigError, CostWeights, PlacementBounds
+from drake_collab import Cell, ConfigError, CostWeights, Placement, PlacementBounds
 from drake_collab.schema.scenario import BoundsConfig, Scenario, load_scenario, save_scenario
 
 
@@ -143,3 +143,36 @@ def test_no_keyframes_survives_the_trip_through_yaml():
     assert Scenario.from_yaml(scenario.to_yaml()).keyframes is None
     assert scenario.canonical().keyframes is None
     assert Scenario().canonical().keyframes == 40
+
+
+def test_overrides_are_scenario_fields_checked_by_name():
+    from drake_collab import Scenario
+
+    base = Scenario(restarts=3, seed=2)
+    assert base.with_overrides(restarts=5).restarts == 5
+    # None keeps the scenario's value (an optional argument passed through) ...
+    assert base.with_overrides(restarts=None, seed=None).restarts == 3
+    # ... except keyframes, where None means no keyframe stage.
+    assert base.with_overrides(keyframes=None).keyframes is None
+    # The earlier keyword names of two fields, and values in the caller's types.
+    from drake_collab import IkConfig, PlacementBounds
+
+    assert base.with_overrides(ik_config=IkConfig(mode="soft")).ik.mode == "soft"
+    bounds = PlacementBounds(x=(-1.0, 1.0), y=(-0.5, 0.5), yaw=(-1.0, 1.0))
+    assert base.with_overrides(bounds=bounds).placement_bounds() == bounds
+    assert base.with_overrides(starts=[Placement(0.1, 0.2, 0.3)]).starts == [[0.1, 0.2, 0.3]]
+    assert base.with_overrides(seed=np.int64(7)).seed == 7
+    with pytest.raises(ConfigError, match=r"no field 'restart' \(did you mean 'restarts'\?\)"):
+        base.with_overrides(restart=2)
+    with pytest.raises(ConfigError, match="given twice"):
+        base.with_overrides(ik=IkConfig(mode="soft"), ik_config=IkConfig(mode="soft"))
+
+
+def test_optimize_placement_names_an_unknown_override(iiwa):
+    from drake_collab import HumanWorkspaceModel, optimize_placement, synthetic
+
+    demo = synthetic.handover(seed=0)
+    model = HumanWorkspaceModel(n_components=1, random_state=0)
+    model.fit(synthetic.workspace_recording(Cell.table_left(), num_points=100, seed=0))
+    with pytest.raises(ConfigError, match="no field 'max_iteration'"):
+        optimize_placement(demo, model, robot=iiwa, max_iteration=3)

@@ -123,9 +123,7 @@ def test_the_summed_cost_refuses_mixed_robots_and_names_the_take_of_a_non_finite
 def test_one_placement_for_two_takes_is_a_minimum_of_their_summed_cost(
     iiwa, takes, model, tmp_path
 ):
-    result = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, weights=WEIGHTS, seed=1, **FAST
-    )
+    result = optimize_placement(takes, model, robot=iiwa, weights=WEIGHTS, seed=1, **FAST)
     assert isinstance(result, MultiTakeResult)
     assert len(result) == 2 and result.names == ["take_a", "take_b"]
     assert result.all_reached
@@ -163,15 +161,13 @@ def test_one_placement_for_two_takes_is_a_minimum_of_their_summed_cost(
 
 
 def test_a_folder_of_takes_that_do_not_belong_together_is_refused(iiwa, takes, model, tmp_path):
-    one = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, weights=WEIGHTS, seed=1, **FAST
-    )
+    one = optimize_placement(takes, model, robot=iiwa, weights=WEIGHTS, seed=1, **FAST)
     folder = one.save(tmp_path / "a")
     (folder / "take_001.npz").unlink()
     with pytest.raises(DataFormatError, match="take_000.npz.*do not belong together"):
         MultiTakeResult.load(folder)
     # A single-take result is not a take of a multi-take result.
-    single = optimize_placement(takes[0], model, iiwa, weights=WEIGHTS, seed=1, **FAST)
+    single = optimize_placement(takes[0], model, robot=iiwa, weights=WEIGHTS, seed=1, **FAST)
     other = tmp_path / "b"
     other.mkdir()
     single.save(other / "take_000.npz")
@@ -184,9 +180,7 @@ def test_a_folder_of_takes_that_do_not_belong_together_is_refused(iiwa, takes, m
     # Two takes of two different runs (two θ) are refused.
     mixed = tmp_path / "d"
     shutil.copytree(one.save(tmp_path / "e"), mixed)
-    moved = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, weights=WEIGHTS, seed=5, **FAST
-    )
+    moved = optimize_placement(takes, model, robot=iiwa, weights=WEIGHTS, seed=5, **FAST)
     assert moved.theta != one.theta
     moved.takes[1].save(mixed / "take_001.npz", overwrite=True)
     with pytest.raises(DataFormatError, match="θ differs"):
@@ -196,8 +190,8 @@ def test_a_folder_of_takes_that_do_not_belong_together_is_refused(iiwa, takes, m
 def test_one_take_through_demos_is_the_single_take_search_to_the_bit(iiwa, takes, model):
     # Without keyframes neither search starts warm: the same φ, the same descent.
     options = dict(weights=WEIGHTS, seed=2, keyframes=None, **FAST)
-    single = optimize_placement(takes[0], model, iiwa, **options)
-    several = optimize_placement(workspace_model=model, robot=iiwa, demos=[takes[0]], **options)
+    single = optimize_placement(takes[0], model, robot=iiwa, **options)
+    several = optimize_placement([takes[0]], model, robot=iiwa, **options)
     assert several.theta == single.theta
     assert several.cost.total == single.cost.total
     np.testing.assert_array_equal(several.takes[0].q, single.q)
@@ -206,12 +200,8 @@ def test_one_take_through_demos_is_the_single_take_search_to_the_bit(iiwa, takes
 
 def test_worker_processes_find_the_same_placement(iiwa, takes, model):
     options = dict(weights=WEIGHTS, seed=1, restarts=2, max_iterations=15, progress=False)
-    serial = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, workers=1, **options
-    )
-    forked = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, workers=2, **options
-    )
+    serial = optimize_placement(takes, model, robot=iiwa, workers=1, **options)
+    forked = optimize_placement(takes, model, robot=iiwa, workers=2, **options)
     assert forked.theta == serial.theta
     assert forked.evaluations == serial.evaluations
     assert forked.frame_solves == serial.frame_solves
@@ -230,29 +220,29 @@ def test_a_shifted_take_moves_the_per_take_optimum_and_the_shared_one_does_at_le
     )
     options = dict(weights=WEIGHTS, seed=1, **FAST)
     both = [a, b]
-    robust = optimize_placement(workspace_model=model, robot=iiwa, demos=both, **options)
+    robust = optimize_placement(both, model, robot=iiwa, **options)
     costs = [PlacementCost(iiwa, take, model, weights=WEIGHTS) for take in both]
     summed = SummedCost(costs)
     for take in both:
-        alone = optimize_placement(take, model, iiwa, **options)
+        alone = optimize_placement(take, model, robot=iiwa, **options)
         # Φ at that take's own optimum is no better than Φ at the shared optimum.
         assert robust.cost.total <= summed.evaluate(alone.theta, backend="batch").total * (1 + 1e-6)
     assert robust.all_reached
 
 
 def test_several_takes_input_errors_name_the_take(iiwa, takes, model):
-    with pytest.raises(InvalidInputError, match="not both"):
-        optimize_placement(takes[0], model, iiwa, demos=takes, **FAST)
+    with pytest.raises(InvalidInputError, match="not demos="):
+        optimize_placement(workspace_model=model, robot=iiwa, demos=takes, **FAST)  # type: ignore[call-overload]
     with pytest.raises(InvalidInputError, match="no demonstration given"):
         optimize_placement(workspace_model=model, robot=iiwa, **FAST)  # type: ignore[call-overload]
     with pytest.raises(InvalidInputError, match="empty"):
-        optimize_placement(workspace_model=model, robot=iiwa, demos=[], **FAST)
-    with pytest.raises(InvalidInputError, match="list of CollaborativeDemo"):
-        optimize_placement(workspace_model=model, robot=iiwa, demos=takes[0], **FAST)  # type: ignore[call-overload]
+        optimize_placement([], model, robot=iiwa, **FAST)
+    with pytest.raises(InvalidInputError, match="CollaborativeDemo or a list of them"):
+        optimize_placement("take.csv", model, robot=iiwa, **FAST)  # type: ignore[call-overload]
     with pytest.raises(InvalidInputError, match=r"demos\[1\] must be a CollaborativeDemo"):
-        optimize_placement(workspace_model=model, robot=iiwa, demos=[takes[0], "b.csv"], **FAST)  # type: ignore[list-item]
+        optimize_placement([takes[0], "b.csv"], model, robot=iiwa, **FAST)  # type: ignore[list-item]
     with pytest.raises(InvalidInputError, match="workspace"):
-        optimize_placement(robot=iiwa, demos=takes, **FAST)
+        optimize_placement(takes, robot=iiwa, **FAST)
 
 
 def test_a_take_out_of_reach_is_named_in_the_warning(iiwa, takes, model):
@@ -264,12 +254,7 @@ def test_a_take_out_of_reach_is_named_in_the_warning(iiwa, takes, model):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = optimize_placement(
-            workspace_model=model,
-            robot=iiwa,
-            demos=[takes[0], far],
-            weights=WEIGHTS,
-            check_plausible=False,
-            **FAST,
+            [takes[0], far], model, robot=iiwa, weights=WEIGHTS, check_plausible=False, **FAST
         )
     assert not result.all_reached and not result.takes[1].reachable.all()
     assert any("frames of 'far_up'" in str(w.message) for w in caught)
@@ -277,14 +262,10 @@ def test_a_take_out_of_reach_is_named_in_the_warning(iiwa, takes, model):
 
 def test_work_is_counted_over_every_take(iiwa, takes, model):
     frames = sum(t.num_frames for t in takes)
-    cold = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, weights=WEIGHTS, keyframes=None, **FAST
-    )
+    cold = optimize_placement(takes, model, robot=iiwa, weights=WEIGHTS, keyframes=None, **FAST)
     # Every evaluation of Φ solves every frame of every take, the final two included.
     assert cold.frame_solves == cold.evaluations * frames
-    staged = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, weights=WEIGHTS, keyframes=6, **FAST
-    )
+    staged = optimize_placement(takes, model, robot=iiwa, weights=WEIGHTS, keyframes=6, **FAST)
     assert all("refined on all frames" in h.stop_reason for h in staged.history[:1])
     assert staged.frame_solves < staged.evaluations * frames  # the search stage saw 6 + 6 frames
     assert staged.all_reached
@@ -293,13 +274,7 @@ def test_work_is_counted_over_every_take(iiwa, takes, model):
 def test_the_paper_method_places_several_takes_too(iiwa, takes, model):
     short = [t.resample_at(np.linspace(t.times[0], t.times[-1], 5)) for t in takes]
     result = optimize_placement(
-        workspace_model=model,
-        robot=iiwa,
-        demos=short,
-        method="paper",
-        restarts=1,
-        max_iterations=2,
-        progress=False,
+        short, model, robot=iiwa, method="paper", restarts=1, max_iterations=2, progress=False
     )
     assert result.takes[0].method == "paper" and len(result) == 2
     # Central differences: 6 evaluations of Φ per gradient, each solving 5 + 5 frames.
@@ -310,10 +285,8 @@ def test_given_starts_are_finished_and_the_shared_placement_is_no_worse_than_any
     iiwa, takes, model
 ):
     options = dict(weights=WEIGHTS, seed=1, **FAST)
-    own = [optimize_placement(take, model, iiwa, **options) for take in takes]
-    seeded = optimize_placement(
-        workspace_model=model, robot=iiwa, demos=takes, starts=[r.theta for r in own], **options
-    )
+    own = [optimize_placement(take, model, robot=iiwa, **options) for take in takes]
+    seeded = optimize_placement(takes, model, robot=iiwa, starts=[r.theta for r in own], **options)
     assert seeded.scenario.starts == [r.theta.to_array().tolist() for r in own]
     assert len(seeded.history) == 2 + len(own)
     for k in range(2, 2 + len(own)):
@@ -333,13 +306,13 @@ def test_starts_outside_the_bounds_or_malformed_are_refused(iiwa, takes, model):
     bounds = PlacementBounds(x=(-1.0, 1.0), y=(-1.0, 1.0), yaw=(-np.pi, np.pi))
     with pytest.raises(InvalidInputError, match=r"starts\[1\] = \[2.0, 0.0, 0.0\] is outside"):
         optimize_placement(
-            takes[0], model, iiwa, bounds=bounds, starts=[(0, 0, 0), (2.0, 0.0, 0.0)], **FAST
+            takes[0], model, robot=iiwa, bounds=bounds, starts=[(0, 0, 0), (2.0, 0.0, 0.0)], **FAST
         )
     with pytest.raises(InvalidInputError, match=r"starts\[0\] must be a Placement or 3"):
-        optimize_placement(takes[0], model, iiwa, starts=[(0.0, 1.0)], **FAST)
+        optimize_placement(takes[0], model, robot=iiwa, starts=[(0.0, 1.0)], **FAST)
     # A free yaw is wrapped, not refused.
     result = optimize_placement(
-        takes[0], model, iiwa, bounds=bounds, starts=np.array([[0.3, -0.2, 0.8 + 2 * np.pi]]),
+        takes[0], model, robot=iiwa, bounds=bounds, starts=np.array([[0.3, -0.2, 0.8 + 2 * np.pi]]),
         restarts=1, max_iterations=2, progress=False,
     )  # fmt: skip
     assert result.history[1].thetas[0][2] == pytest.approx(0.8)

@@ -64,7 +64,7 @@ def _recovery_problem(robot, num=30):
 def recovery(iiwa):
     demo, model, human_start = _recovery_problem(iiwa)
     weights = CostWeights(human=2.0, human_term="log_density")
-    result = optimize_placement(demo, model, iiwa, weights=weights, seed=1, **FAST)
+    result = optimize_placement(demo, model, robot=iiwa, weights=weights, seed=1, **FAST)
     return demo, model, human_start, weights, result
 
 
@@ -132,7 +132,7 @@ def test_workspace_adaptation_puts_the_human_on_the_free_side(iiwa):
         points = synthetic.workspace_recording(cell, num_points=800, seed=0)
         model = HumanWorkspaceModel(random_state=0).fit(points)
         result = optimize_placement(
-            demo, model, iiwa, restarts=3, seed=0, max_iterations=30, progress=False
+            demo, model, robot=iiwa, restarts=3, seed=0, max_iterations=30, progress=False
         )
         x_star = result.placed_demo.human.positions[0]
         table_y = cell.tables[0].center[1]
@@ -169,7 +169,7 @@ def test_circle_from_three_places_maps_to_one_robot_motion(iiwa):
         demo = CollaborativeDemo(body, circle)
         weights = CostWeights(human=2.0, human_term="log_density")
         result = optimize_placement(
-            demo, model, iiwa, weights=weights, restarts=3, seed=0, progress=False
+            demo, model, robot=iiwa, weights=weights, restarts=3, seed=0, progress=False
         )
         assert result.reachable.all()
         assert result.joint_margin.min() >= np.deg2rad(10.0) - 1e-6
@@ -182,7 +182,9 @@ def test_circle_from_three_places_maps_to_one_robot_motion(iiwa):
 def test_same_seed_same_result_and_several_seeds_valid(iiwa):
     demo, model, _ = _recovery_problem(iiwa, num=10)
     runs = [
-        optimize_placement(demo, model, iiwa, seed=s, restarts=1, max_iterations=8, progress=False)
+        optimize_placement(
+            demo, model, robot=iiwa, seed=s, restarts=1, max_iterations=8, progress=False
+        )
         for s in (5, 5, 6, 7)
     ]
     np.testing.assert_array_equal(runs[0].theta.to_array(), runs[1].theta.to_array())
@@ -200,7 +202,9 @@ def test_callback_can_stop_the_run(iiwa):
         seen.append((restart, iteration, theta, cost))
         return len(seen) < 2
 
-    result = optimize_placement(demo, model, iiwa, restarts=3, callback=callback, progress=False)
+    result = optimize_placement(
+        demo, model, robot=iiwa, restarts=3, callback=callback, progress=False
+    )
     assert len(seen) == 2
     assert len(result.history) == 1
     assert result.history[0].stop_reason == "callback"
@@ -213,7 +217,7 @@ def test_out_of_reach_everywhere_says_so(iiwa):
     bounds = PlacementBounds(x=(-0.5, 0.5), y=(-0.5, 0.5))
     with pytest.warns(PlacementWarning, match="out of reach"):
         result = optimize_placement(
-            far, model, iiwa, bounds=bounds, restarts=1, max_iterations=3, progress=False
+            far, model, robot=iiwa, bounds=bounds, restarts=1, max_iterations=3, progress=False
         )
     assert not result.reachable.any()
     assert np.isfinite(result.cost.total)
@@ -224,21 +228,21 @@ def test_bad_inputs(iiwa):
     with pytest.raises(InvalidInputError, match="time"):
         CollaborativeDemo(demo.human, demo.robot.resample(7.0))
     with pytest.raises(NotFittedError):
-        optimize_placement(demo, HumanWorkspaceModel(), iiwa, progress=False)
+        optimize_placement(demo, HumanWorkspaceModel(), robot=iiwa, progress=False)
     with pytest.raises(InvalidInputError):
         Trajectory(demo.times, np.where(np.arange(15).reshape(5, 3) == 4, np.nan, 1.0))
     with pytest.raises(InvalidInputError, match="finite"):
         PlacementCost(iiwa, demo, model).evaluate(Placement(0, 0, 0).to_array() * np.nan)
     with pytest.raises(ConfigError, match="method"):
-        optimize_placement(demo, model, iiwa, method="fastest", progress=False)
+        optimize_placement(demo, model, robot=iiwa, method="fastest", progress=False)
     with pytest.raises(InvalidInputError, match="restarts"):
-        optimize_placement(demo, model, iiwa, restarts=0, progress=False)
+        optimize_placement(demo, model, robot=iiwa, restarts=0, progress=False)
     with pytest.raises(ConfigError, match="seed"):
-        optimize_placement(demo, model, iiwa, seed=-1, progress=False)
+        optimize_placement(demo, model, robot=iiwa, seed=-1, progress=False)
     with pytest.raises(InvalidInputError, match="2 frames"):
-        optimize_placement(demo.resample_at(demo.times[:1]), model, iiwa, progress=False)
+        optimize_placement(demo.resample_at(demo.times[:1]), model, robot=iiwa, progress=False)
     with pytest.raises(InvalidInputError, match="log_density"):
-        optimize_placement(demo, object(), iiwa, progress=False)
+        optimize_placement(demo, object(), robot=iiwa, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with pytest.raises(InvalidInputError, match="lo < hi"):
@@ -246,7 +250,7 @@ def test_bad_inputs(iiwa):
 
 
 def test_cost_for_result_reproduces_the_reported_cost(recovery, iiwa, tmp_path):
-    from drake_collab.search.optimizer import final_evaluation
+    from drake_collab.search.answer import final_evaluation
 
     _, model, _, _, result = recovery
     loaded = PlacementResult.load(result.save(tmp_path / "r.npz"))
@@ -262,7 +266,7 @@ def test_cost_for_result_reproduces_the_reported_cost(recovery, iiwa, tmp_path):
 def test_keyframe_search_refines_on_all_frames_and_saves(iiwa, tmp_path):
     demo, model, _ = _recovery_problem(iiwa, num=70)  # ≥ 1.5 × 40 keyframes
     result = optimize_placement(
-        demo, model, iiwa, restarts=3, seed=0, max_iterations=30, progress=False
+        demo, model, robot=iiwa, restarts=3, seed=0, max_iterations=30, progress=False
     )
     refined = [h for h in result.history if h.coarse_iterates]
     assert len(refined) == 2  # the two best keyframe restarts
@@ -295,7 +299,7 @@ def test_work_is_counted_once_and_numpy_settings_save(iiwa, tmp_path):
         result = optimize_placement(
             demo,
             model,
-            iiwa,
+            robot=iiwa,
             weights=weights,
             ik_config=ik,
             restarts=1,
@@ -321,7 +325,7 @@ def test_tool_offset_may_be_a_4x4_array(iiwa):
     result = optimize_placement(
         demo,
         model,
-        iiwa,
+        robot=iiwa,
         tool_offset=X.GetAsMatrix4(),
         restarts=1,
         max_iterations=3,
@@ -342,7 +346,7 @@ def test_a_saved_result_reruns_to_the_same_theta_bit_for_bit(iiwa, tmp_path):
 
     demo, model, _ = _recovery_problem(iiwa, num=10)
     scenario = Scenario(restarts=2, max_iterations=6, seed=5, workers=1)
-    first = optimize_placement(demo, model, iiwa, scenario=scenario, progress=False)
+    first = optimize_placement(demo, model, robot=iiwa, scenario=scenario, progress=False)
     loaded = PlacementResult.load(first.save(tmp_path / "r.npz"))
     assert loaded.scenario.to_yaml() == first.scenario.to_yaml()
     assert loaded.scenario.seed == 5 and loaded.scenario.restarts == 2
@@ -380,7 +384,7 @@ class _LogDensity:
 def test_any_object_with_the_three_methods_is_a_workspace_model(iiwa):
     demo, _, human_start = _recovery_problem(iiwa, num=8)
     result = optimize_placement(
-        demo, _LogDensity(human_start), iiwa, restarts=1, max_iterations=10, progress=False
+        demo, _LogDensity(human_start), robot=iiwa, restarts=1, max_iterations=10, progress=False
     )
     assert np.isfinite(result.cost.total)
 
@@ -393,7 +397,7 @@ def test_a_non_finite_cost_stops_the_search_naming_the_term(iiwa):
         optimize_placement(
             demo,
             _LogDensity(human_start, broken=True),
-            iiwa,
+            robot=iiwa,
             restarts=1,
             max_iterations=3,
             progress=False,
@@ -413,7 +417,7 @@ def test_a_worker_killed_by_the_os_raises_instead_of_hanging(iiwa):
         optimize_placement(
             demo,
             model,
-            iiwa,
+            robot=iiwa,
             restarts=2,
             workers=2,
             max_iterations=3,

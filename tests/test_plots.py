@@ -49,7 +49,7 @@ def small_problem(robot, num=15):
 def problem(iiwa):
     demo, model, points = small_problem(iiwa)
     result = optimize_placement(
-        demo, model, iiwa, restarts=2, max_iterations=5, seed=1, progress=False
+        demo, model, robot=iiwa, restarts=2, max_iterations=5, seed=1, progress=False
     )
     return result, model, points
 

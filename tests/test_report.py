@@ -39,7 +39,7 @@ def inputs(iiwa, tmp_path_factory):
 
     demo, model, points = small_problem(iiwa)
     result = optimize_placement(
-        demo, model, iiwa, restarts=2, max_iterations=5, seed=1, progress=False
+        demo, model, robot=iiwa, restarts=2, max_iterations=5, seed=1, progress=False
     )
     folder = tmp_path_factory.mktemp("inputs")
     result.save(folder / "result.npz")

@@ -28,7 +28,7 @@ def saved(tmp_path_factory, iiwa):
     model = HumanWorkspaceModel(n_components=1, random_state=0).fit(
         rng.normal([1.1, 0.0, 1.0], 0.05, size=(200, 3))
     )
-    result = optimize_placement(demo, model, iiwa, restarts=2, max_iterations=3, workers=1,
+    result = optimize_placement(demo, model, robot=iiwa, restarts=2, max_iterations=3, workers=1,
                                 progress=False)  # fmt: skip
     return result.save(tmp_path_factory.mktemp("result") / "r.npz")
 

@@ -61,7 +61,7 @@ def tiny_problem(robot, num=16):
 def problem(iiwa):
     demo, model = tiny_problem(iiwa)
     result = optimize_placement(
-        demo, model, iiwa, restarts=2, max_iterations=3, seed=1, progress=False
+        demo, model, robot=iiwa, restarts=2, max_iterations=3, seed=1, progress=False
     )
     return result, model
 
@@ -388,7 +388,9 @@ def test_frames_closer_than_their_margin_are_marked_in_the_scene(iiwa):
     model = HumanWorkspaceModel(random_state=0).fit(
         synthetic.workspace_recording(cell, num_points=400, seed=0)
     )
-    result = optimize_placement(demo, model, iiwa, restarts=1, max_iterations=3, progress=False)
+    result = optimize_placement(
+        demo, model, robot=iiwa, restarts=1, max_iterations=3, progress=False
+    )
     close = result.human_clearance.copy()
     close[[1, 3]] = 0.01  # as if the arm had come within 1 cm of the partner there
     meshcat = start_meshcat()

@@ -106,7 +106,7 @@ def main(argv=None) -> None:
     for name, demo in demos.items():
         started = time.perf_counter()
         results[name] = optimize_placement(
-            demo, model, robot, weights=weights, restarts=restarts, seed=0,
+            demo, model, robot=robot, weights=weights, restarts=restarts, seed=0,
             max_iterations=max_iterations, progress=False,
         )  # fmt: skip
         t = results[name].theta

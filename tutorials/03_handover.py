@@ -59,7 +59,7 @@ def main(argv=None) -> None:
 
         started = time.perf_counter()
         results[name] = result = optimize_placement(
-            demo, model, robot, seed=0, progress=False,
+            demo, model, robot=robot, seed=0, progress=False,
             restarts=1 if args.quick else 8, max_iterations=15 if args.quick else 100,
         )  # fmt: skip
         # "joint speed" in the summary: a human hand moves faster than the

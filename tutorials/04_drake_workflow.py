@@ -125,7 +125,7 @@ def main(argv=None) -> None:
     model = HumanWorkspaceModel(random_state=0).fit(points)
 
     result = optimize_placement(
-        demo, model, robot, z_offset=z_offset, seed=0, progress=False,
+        demo, model, robot=robot, z_offset=z_offset, seed=0, progress=False,
         restarts=1 if args.quick else 8, max_iterations=15 if args.quick else 100,
     )  # fmt: skip
     print(result.summary())

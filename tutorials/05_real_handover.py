@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         # People hand over faster than a KUKA joint turns: the tempo term prefers
         # placements the arm can follow, so that Toppra finds a timing.
         ranked = optimize_roles(
-            demo, model, robot, cell=cell, seed=0, progress=False,
+            demo, model, robot=robot, cell=cell, seed=0, progress=False,
             weights=CostWeights(tempo=1.0),
             restarts=1 if args.quick else 8, max_iterations=10 if args.quick else 100,
         )  # fmt: skip

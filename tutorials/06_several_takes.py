@@ -5,7 +5,7 @@ twice the same way. Here five takes of a handover were recorded in one room
 (one motion-capture frame): the two people stood a little differently each
 time (where they met, which way they faced, how far apart, how high). Each
 take alone has its own best placement θ*_k; a layout chosen for one take may
-serve another badly. ``optimize_placement(demos=[...])`` finds the one θ that
+serve another badly. ``optimize_placement([take, ...])`` finds the one θ that
 minimises Φ(θ) = Σ_k φ_k(θ), and every take is measured there.
 
 Printed: each take's φ at its own θ*_k and at the shared θ; the price of one
@@ -37,7 +37,7 @@ from drake_collab import (
     synthetic,
 )
 from drake_collab.report.plots import plot_placements
-from drake_collab.search.optimizer import final_evaluation
+from drake_collab.search.answer import final_evaluation
 
 NAME = "06_several_takes"
 
@@ -77,14 +77,13 @@ def main(argv: list[str] | None = None) -> None:
     # Each take alone: its own best placement θ*_k.
     started = time.perf_counter()
     alone = [
-        optimize_placement(take, model, robot, scenario=scenario, progress=False) for take in takes
+        optimize_placement(take, model, robot=robot, scenario=scenario, progress=False)
+        for take in takes
     ]
     alone_time = time.perf_counter() - started
     # All takes together: the one θ that serves them all.
     started = time.perf_counter()
-    shared = optimize_placement(
-        workspace_model=model, robot=robot, demos=takes, scenario=scenario, progress=False
-    )
+    shared = optimize_placement(takes, model, robot=robot, scenario=scenario, progress=False)
     shared_time = time.perf_counter() - started
     print(shared.summary())
 

@@ -163,7 +163,7 @@ def run_handover_demo(
     model.save(out_dir / "workspace_model.json", overwrite=True)
     robot = load_robot("iiwa14")
     result = optimize_placement(
-        demo, model, robot, restarts=2 if quick else 8, seed=0, cell=cell, progress=progress
+        demo, model, robot=robot, restarts=2 if quick else 8, seed=0, cell=cell, progress=progress
     )
     result.save(out_dir / "result.npz", overwrite=True)
     _, timing = write_joint_outputs(result, out_dir / "joint_trajectory", robot=robot)

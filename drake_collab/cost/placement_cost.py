@@ -63,9 +63,10 @@ from drake_collab.geometry.rotations import matrix_to_quaternion
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
+from drake_collab.schema.choices import BACKENDS, Backend
 from drake_collab.schema.clearance import ClearanceConfig
 from drake_collab.schema.solvers import IkConfig, placement_ik_config
-from drake_collab.schema.weights import BACKENDS, CostWeights
+from drake_collab.schema.weights import CostWeights
 from drake_collab.workspace.density import WorkspaceDensity
 
 if TYPE_CHECKING:  # (config and result import this module)
@@ -325,11 +326,12 @@ class PlacementCost:
         workspace_model: WorkspaceDensity,
         robot: Robot | None = None,
         collision_blind: bool = False,
+        terms: Sequence[CostTerm] = (),
     ) -> "PlacementCost":
         """The cost of ``demo`` under a :class:`~drake_collab.Scenario`'s settings.
 
         ``robot`` default: the scenario's robot, loaded. ``collision_blind``:
-        no clearance term (the paper's cost).
+        no clearance term (the paper's cost). ``terms``: the user's own terms.
         """
         scenario.validate()
         if robot is None:
@@ -350,6 +352,7 @@ class PlacementCost:
             clearance=replace(scenario.clearance, human=False)
             if collision_blind
             else scenario.clearance,
+            terms=terms,
         )
 
     @classmethod
@@ -406,7 +409,7 @@ class PlacementCost:
         placed: CollaborativeDemo,
         *,
         q_init: np.ndarray | None = None,
-        backend: str = "drake",
+        backend: Backend = "drake",
     ) -> TrajectoryIkResult:
         """Soft IK of the placed robot part.
 
@@ -543,7 +546,7 @@ class PlacementCost:
         theta: Placement | npt.ArrayLike,
         *,
         q_init: np.ndarray | None = None,
-        backend: str = "drake",
+        backend: Backend = "drake",
     ) -> CostBreakdown:
         """φ(θ) and its terms.
 

@@ -20,6 +20,7 @@ from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError
 from drake_collab.geometry.placement import Placement
+from drake_collab.schema.choices import Backend
 
 __all__ = ["SummedCost"]
 
@@ -81,7 +82,7 @@ class SummedCost:
         return list(q_init)
 
     def breakdowns(
-        self, theta: Placement | npt.ArrayLike, *, q_init: Seeds = None, backend: str = "drake"
+        self, theta: Placement | npt.ArrayLike, *, q_init: Seeds = None, backend: Backend = "drake"
     ) -> list[CostBreakdown]:
         """Each take's φ_k(θ) and its terms (see :meth:`PlacementCost.evaluate`)."""
         theta = Placement.coerce(theta)
@@ -94,7 +95,7 @@ class SummedCost:
         return parts
 
     def evaluate(
-        self, theta: Placement | npt.ArrayLike, *, q_init: Seeds = None, backend: str = "drake"
+        self, theta: Placement | npt.ArrayLike, *, q_init: Seeds = None, backend: Backend = "drake"
     ) -> CostBreakdown:
         """Φ(θ), term by term summed over takes (``ik`` None).
 

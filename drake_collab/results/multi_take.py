@@ -1,4 +1,4 @@
-"""The answer of ``optimize_placement(demos=[...])``: one θ for every take, and its files."""
+"""The answer of ``optimize_placement([take, ...])``: one θ for every take, and its files."""
 
 from __future__ import annotations
 

@@ -25,6 +25,7 @@ takes it (``scenario=``), every saved result carries it, and
 # No `from __future__ import annotations` here: Drake's YAML reader needs the
 # fields' real types.
 
+import difflib
 import math
 import numbers
 import os
@@ -40,17 +41,16 @@ from pydrake.math import RigidTransform
 
 from drake_collab._files import atomic_write
 from drake_collab.exceptions import ConfigError, InvalidInputError
-from drake_collab.geometry.placement import PlacementBounds
+from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
+from drake_collab.schema.choices import METHODS, Method
 from drake_collab.schema.clearance import ClearanceConfig
 from drake_collab.schema.robot_source import RobotSource
 from drake_collab.schema.solvers import DescentConfig, IkConfig, placement_ik_config
 from drake_collab.schema.weights import CostWeights
 
 __all__ = ["METHODS", "BoundsConfig", "Scenario", "load_scenario", "save_scenario"]
-
-METHODS = ("default", "paper")
 
 
 @dataclass
@@ -115,6 +115,14 @@ class Scenario:
             each [x m, y m, yaw rad] inside the bounds (a take's own θ*, say,
             for one placement of several takes); each is finished on every frame.
         clearance: the margins kept from the cell and the partner, the handover zone.
+        check_plausible: check the inputs look like people's wrists in metres
+            (heights, extents: a warning) and that the workspace model and the
+            demonstration are on one scale (within ×20, else an error: mm beside
+            m, say). False: "I mean it", no check.
+
+    Every field can be given to :func:`~drake_collab.optimize_placement` by name as an
+    override (``optimize_placement(demo, model, scenario, restarts=4, cell=cell)``); the
+    rules are those of :meth:`with_overrides`.
     """
 
     robot: RobotSource | None = field(default_factory=RobotSource)
@@ -127,7 +135,7 @@ class Scenario:
     tool_offset: Transform | None = None
     z_offset: float = 0.0
     x_center: list[float] | None = None
-    method: str = "default"
+    method: Method = "default"
     restarts: int = 8
     seed: int = 0
     workers: int | None = None
@@ -136,6 +144,7 @@ class Scenario:
     refine: int = 2
     starts: list[list[float]] = field(default_factory=list)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
+    check_plausible: bool = True
 
     def validate(self) -> "Scenario":
         """Raise :class:`ConfigError` naming the first bad field; return self."""
@@ -190,6 +199,10 @@ class Scenario:
                 raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center!r}")
         if self.tool_offset is not None:
             self.tool_offset_transform()
+        if not isinstance(self.check_plausible, bool):
+            raise ConfigError(
+                f"check_plausible must be true or false, got {self.check_plausible!r}"
+            )
         if not isinstance(self.starts, list):
             raise ConfigError(f"starts must be a list of [x, y, yaw], got {self.starts!r}")
         for k, start in enumerate(self.starts):
@@ -227,12 +240,37 @@ class Scenario:
         return None if self.bounds is None else self.bounds.to_bounds()
 
     def with_overrides(self, **overrides: object) -> "Scenario":
-        """A copy with the given fields replaced (unknown names are an error)."""
+        """A copy with the given fields replaced: the one way a caller changes a setting.
+
+        * A name must be a field (``ik_config`` and ``batch_config`` are taken for
+          ``ik`` and ``batch``); an unknown one is a :class:`ConfigError` naming it.
+        * None keeps the scenario's own value (so a caller can pass an optional
+          argument through), except for ``keyframes``, where None means no
+          keyframe stage.
+        * Values in the caller's types are converted: ``bounds`` a
+          :class:`~drake_collab.PlacementBounds`, ``tool_offset`` a
+          ``RigidTransform`` or 4×4 array [m], ``x_center`` an array [m],
+          ``starts`` Placements or (x [m], y [m], yaw [rad]) triples, numpy integers.
+
+        The copy is not validated: :meth:`validate` (or :meth:`canonical`) does that.
+        """
         known = {f.name for f in fields(self)}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            raise ConfigError(f"Scenario has no field(s) {unknown}; fields are {sorted(known)}")
-        return replace(self, **overrides)  # type: ignore[arg-type]
+        given: dict[str, object] = {}
+        for name, value in overrides.items():
+            key = _ALIASES.get(name, name)
+            if key not in known:
+                close = difflib.get_close_matches(name, sorted(known | set(_ALIASES)), n=1)
+                raise ConfigError(
+                    f"Scenario has no field {name!r}"
+                    + (f" (did you mean {close[0]!r}?)" if close else "")
+                    + f"; its fields are {', '.join(sorted(known))}"
+                )
+            if key in given:
+                raise ConfigError(f"{key!r} given twice (as {name!r} too)")
+            if value is None and key != "keyframes":
+                continue
+            given[key] = _converted(key, value)
+        return replace(self, **given)  # type: ignore[arg-type]
 
     def to_yaml(self) -> str:
         """The scenario as YAML text (what :func:`save_scenario` writes)."""
@@ -257,6 +295,30 @@ class Scenario:
         the canonical form makes a rerun from a saved result bit-identical.
         """
         return Scenario.from_yaml(self.validate().to_yaml())
+
+
+# Keyword names earlier releases used for two fields.
+_ALIASES = {"ik_config": "ik", "batch_config": "batch"}
+
+
+def _converted(name: str, value: object) -> object:
+    """An override in the caller's type as the field's type (see Scenario.with_overrides)."""
+    if name == "bounds" and isinstance(value, PlacementBounds):
+        return BoundsConfig.from_bounds(value)
+    if name == "tool_offset":
+        return as_transform(value)
+    if name == "x_center":
+        center = np.asarray(value, dtype=float)
+        if center.shape != (3,) or not np.all(np.isfinite(center)):
+            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {value!r}")
+        return center.tolist()
+    if name == "starts":
+        return as_starts(value)
+    if name == "z_offset" and _is_real(value):
+        return float(value)  # type: ignore[arg-type]
+    if _is_int(value):
+        return int(value)  # type: ignore[call-overload]
+    return value
 
 
 def _one_line(err: BaseException) -> str:
@@ -333,3 +395,47 @@ def save_scenario(
         raise
     except InvalidInputError as err:
         raise ConfigError(str(err)) from err
+
+
+def as_transform(tool_offset: object) -> Transform:
+    """A user's X_EH (RigidTransform, 4×4 array or schema Transform) as a schema Transform."""
+    if isinstance(tool_offset, Transform):
+        return tool_offset
+    try:
+        if isinstance(tool_offset, RigidTransform):
+            X = tool_offset
+        else:
+            matrix = np.asarray(tool_offset, dtype=float)
+            if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+                raise InvalidInputError(
+                    f"tool_offset must be a RigidTransform or a finite 4×4 array, got shape "
+                    f"{matrix.shape}"
+                )
+            X = RigidTransform(matrix)
+    except (RuntimeError, TypeError, ValueError) as err:
+        if isinstance(err, InvalidInputError):
+            raise
+        raise InvalidInputError(f"tool_offset is not a rigid transform: {err}") from err
+    return Transform(X)
+
+
+def as_starts(starts: object) -> list[list[float]]:
+    """Placements or (x, y, yaw) triples as the scenario's ``starts`` list."""
+    if isinstance(starts, np.ndarray) and starts.ndim == 2:
+        starts = list(starts)
+    elif isinstance(starts, Placement | np.ndarray) or not isinstance(starts, list | tuple):
+        starts = [starts]
+    out = []
+    for k, start in enumerate(starts):
+        values = start.to_array() if isinstance(start, Placement) else start
+        try:
+            theta = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise InvalidInputError(f"starts[{k}] is not (x, y, yaw): {start!r}") from err
+        if theta.shape != (3,) or not np.all(np.isfinite(theta)):
+            raise InvalidInputError(
+                f"starts[{k}] must be a Placement or 3 finite numbers (x [m], y [m], yaw [rad]), "
+                f"got {start!r}"
+            )
+        out.append(theta.tolist())
+    return out

@@ -8,11 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_collab.exceptions import ConfigError
-
-_MODES = ("constrained", "soft")
-
-
-_SOLVERS = ("auto", "snopt", "ipopt")
+from drake_collab.schema.choices import (
+    DIRECTIONS,
+    IK_MODES,
+    IK_SOLVERS,
+    Direction,
+    IkMode,
+    IkSolver,
+)
 
 
 @dataclass
@@ -42,13 +45,13 @@ class IkConfig:
             limits (a narrower joint keeps its middle third); 0: the limits.
     """
 
-    mode: str = "constrained"
+    mode: IkMode = "constrained"
     position_tolerance: float = 1e-4
     orientation_tolerance: float = 1e-3
     position_weight: float = 100.0
     orientation_weight: float = 1.0
     rest_posture_weight: float = 1e-4
-    solver: str = "auto"
+    solver: IkSolver = "auto"
     max_iterations: int = 500
     solver_tolerance: float = 1e-7
     position_only: bool = False
@@ -58,10 +61,10 @@ class IkConfig:
 
     def validate(self) -> "IkConfig":
         """Raise ``ConfigError`` on an invalid setting; return self."""
-        if self.mode not in _MODES:
-            raise ConfigError(f"IkConfig.mode must be one of {_MODES}, got {self.mode!r}")
-        if self.solver not in _SOLVERS:
-            raise ConfigError(f"IkConfig.solver must be one of {_SOLVERS}, got {self.solver!r}")
+        if self.mode not in IK_MODES:
+            raise ConfigError(f"IkConfig.mode must be one of {IK_MODES}, got {self.mode!r}")
+        if self.solver not in IK_SOLVERS:
+            raise ConfigError(f"IkConfig.solver must be one of {IK_SOLVERS}, got {self.solver!r}")
         for name in ("position_tolerance", "orientation_tolerance", "solver_tolerance"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -78,9 +81,6 @@ class IkConfig:
         if self.max_iterations < 1 or self.attempts < 0:
             raise ConfigError("IkConfig.max_iterations must be >= 1 and attempts >= 0")
         return self
-
-
-DIRECTIONS = ("auto", "steepest", "bfgs", "lbfgsb")
 
 
 @dataclass
@@ -111,7 +111,7 @@ class DescentConfig:
     max_backtracks: int = 12
     step_tolerance: float = 1e-4
     cost_tolerance: float = 1e-7
-    direction: str = "auto"
+    direction: Direction = "auto"
 
     def validate(self) -> "DescentConfig":
         for name in ("fd_step_xy", "fd_step_yaw", "initial_step", "step_tolerance"):

@@ -5,11 +5,7 @@ import numbers
 from dataclasses import dataclass, fields
 
 from drake_collab.exceptions import ConfigError
-
-_HUMAN_TERMS = ("density", "log_density")
-
-
-BACKENDS = ("drake", "batch")
+from drake_collab.schema.choices import HUMAN_TERMS, HumanTermKind
 
 
 @dataclass
@@ -51,7 +47,7 @@ class CostWeights:
     human: float = 2.0
     joints: float = 0.05
     workspace: float = 0.5
-    human_term: str = "log_density"
+    human_term: HumanTermKind = "log_density"
     comfort: float = 1.0e4
     comfort_radius: float = 1.8
     tempo: float = 0.0
@@ -75,8 +71,8 @@ class CostWeights:
             raise ConfigError(
                 f"CostWeights.comfort_radius must be > 0 [σ], got {self.comfort_radius!r}"
             )
-        if self.human_term not in _HUMAN_TERMS:
+        if self.human_term not in HUMAN_TERMS:
             raise ConfigError(
-                f"CostWeights.human_term must be one of {_HUMAN_TERMS}, got {self.human_term!r}"
+                f"CostWeights.human_term must be one of {HUMAN_TERMS}, got {self.human_term!r}"
             )
         return self

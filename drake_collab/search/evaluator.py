@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
 from drake_collab.cost.breakdown import CostBreakdown
+from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.cost.summed import SummedCost
+from drake_collab.workspace import plausibility as plausibility
 
 __all__ = ["Evaluator"]
 
@@ -28,3 +32,18 @@ class Evaluator(Protocol):
     def gradient(
         self, theta: np.ndarray, known: np.ndarray | None, steps: np.ndarray
     ) -> np.ndarray: ...
+
+
+# The search runs on one take's cost or on several takes' summed cost.
+AnyCost = PlacementCost | SummedCost
+
+
+def take_costs(cost: AnyCost) -> list[PlacementCost]:
+    return list(cost.costs) if isinstance(cost, SummedCost) else [cost]
+
+
+def for_each_take(cost: AnyCost, build: Callable[[PlacementCost], PlacementCost]) -> AnyCost:
+    """``build`` applied to the cost, or to every take's cost of a summed one."""
+    if isinstance(cost, SummedCost):
+        return SummedCost([build(c) for c in cost.costs], names=cost.names)
+    return build(cost)

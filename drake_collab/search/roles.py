@@ -12,6 +12,7 @@ weights and the same frame count.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -19,12 +20,12 @@ from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.results.placement_result import PlacementResult
+from drake_collab.schema.choices import ROLES, Role
+from drake_collab.schema.scenario import Scenario
 from drake_collab.search.optimizer import optimize_placement
 from drake_collab.workspace.density import WorkspaceDensity
 
 __all__ = ["ROLES", "RoleResult", "optimize_roles", "requirements_met"]
-
-ROLES = ("recorded", "swapped")
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,7 @@ class RoleResult:
         result: the placement.
     """
 
-    role: str
+    role: Role
     robot_part: str
     result: PlacementResult
 
@@ -67,23 +68,30 @@ def requirements_met(
 def optimize_roles(
     demo: CollaborativeDemo,
     workspace_model: WorkspaceDensity,
+    scenario: Scenario | None = None,
+    *,
     robot: Robot | None = None,
-    **options: object,
+    **options: Any,
 ) -> list[RoleResult]:
     """Place ``demo`` with the robot in either partner's role; both results, best first.
 
     Args:
         demo: the human–human demonstration (positions [m]).
         workspace_model: where humans work in the cell (see :func:`optimize_placement`).
+        scenario: the problem (see :func:`optimize_placement`), the same for both roles.
         robot: the robot (default: the scenario's).
-        options: keyword arguments of :func:`optimize_placement` (``scenario=``,
-            ``restarts=``, ``seed=``, ...), the same for both roles.
+        options: the other keyword arguments of :func:`optimize_placement`
+            (``terms=``, ``progress=``, and Scenario fields: ``restarts=``, ``seed=``, ...).
     """
     if not isinstance(demo, CollaborativeDemo):
         raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
     answers = []
-    for role, part in (("recorded", demo), ("swapped", demo.swapped())):
-        result = optimize_placement(part, workspace_model, robot, **options)  # type: ignore[call-overload]
+    assignments: tuple[tuple[Role, CollaborativeDemo], ...] = (
+        ("recorded", demo),
+        ("swapped", demo.swapped()),
+    )
+    for role, part in assignments:
+        result = optimize_placement(part, workspace_model, scenario, robot=robot, **options)
         label = str((part.metadata or {}).get("robot_role", role))
         answers.append(RoleResult(role, label, result))
     return sorted(answers, key=lambda a: (-a.requirements, a.result.cost.total))

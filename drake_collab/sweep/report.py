@@ -545,7 +545,7 @@ def robust_section(
         title,
         "<p>For each group of takes that share cell, robot, role, workspace and scenario: one "
         "θ for all of them (the cost summed over the takes, "
-        "<code>optimize_placement(demos=[...])</code>) against the sum of the takes' own "
+        "<code>optimize_placement([take, ...])</code>) against the sum of the takes' own "
         "optima φ*(θ*). The price of one layout is the difference; it is ≥ 0 when every "
         "take's own search found its global optimum (a negative price: the robust θ serves "
         "some take better than its own search did). Every group: "

@@ -52,7 +52,7 @@ plots beside it); see :mod:`drake_collab.sweep.report`.
 Robust placement across takes (``run_sweep(..., robust=True)``, ``robust: true``
 in the sweep file, ``--robust``): the jobs that share cell, robot, role,
 workspace file (its bytes) and scenario are the takes of one group; each group
-of two or more takes is one more task, ``optimize_placement(demos=[...])``,
+of two or more takes is one more task, ``optimize_placement([take, ...])``,
 one θ for all of them with the cost summed over the takes. Each take is read
 as its job reads it (its role applied); the group's result is the folder
 ``out_dir/robust/<cell>__<robot>__<role>/`` (:class:`~drake_collab.MultiTakeResult`,
@@ -879,7 +879,7 @@ def run_sweep(
         report: write ``index.html`` and its plots (``summary.csv`` is always written).
         robust: also find one placement for every group of >= 2 takes that share
             cell, robot, role, workspace file and scenario
-            (``optimize_placement(demos=[...])``, the cost summed over the
+            (``optimize_placement([take, ...])``, the cost summed over the
             takes): one more task per group, written atomically as
             ``out_dir/robust/<group>/`` (:class:`~drake_collab.MultiTakeResult`),
             skipped when there with the same inputs; ``out_dir/robust.csv``
@@ -1362,7 +1362,7 @@ def _run_task(task: _Task) -> dict[str, Any]:
             robot = _robot_for(scenario)
             demo = _demo_for(task)
             model = _workspace_for(task, scenario.seed)
-            result = optimize_placement(demo, model, robot, scenario=scenario, progress=False)
+            result = optimize_placement(demo, model, scenario, robot=robot, progress=False)
             row = _summary_row(result, task, robot, _notes(caught))
             row["worker"] = worker
             row["wall_time_s"] = time.perf_counter() - started
@@ -1432,12 +1432,7 @@ def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
             model = _workspace_for(task, scenario.seed)
             stage = "placement"
             result = optimize_placement(
-                workspace_model=model,
-                robot=robot,
-                demos=demos,
-                scenario=scenario,
-                progress=False,
-                workers=1,
+                demos, model, scenario, robot=robot, progress=False, workers=1
             )
             row = _robust_row(result, task, _notes(caught))
             row["worker"] = worker

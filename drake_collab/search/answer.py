@@ -1,0 +1,162 @@
+"""From what the restarts found to a result: Drake's final evaluation at θ*, exact clearances."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from drake_collab.cost.breakdown import CostBreakdown
+from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.drake.clearance import cell_clearance, exempt_link_frames, human_clearance
+from drake_collab.drake.robot import Robot, load_robot
+from drake_collab.exceptions import (
+    DrakeCollabError,
+    PlacementWarning,
+)
+from drake_collab.geometry.placement import Placement
+from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.results.placement_result import PlacementResult
+from drake_collab.schema.scenario import Scenario
+from drake_collab.search.evaluator import AnyCost
+from drake_collab.search.restarts import RestartRun
+from drake_collab.workspace import plausibility as plausibility
+
+
+def final_evaluation(cost: PlacementCost, theta: Placement | npt.ArrayLike) -> CostBreakdown:
+    """φ(θ) as every method reports it: Drake's IK polishing the batched path solve.
+
+    The batched solver follows the path on one branch of the redundant arm's
+    IK (the first frame from the rest posture); Drake's ``InverseKinematics``
+    then re-solves every frame from that answer. The joint path is continuous,
+    the numbers are Drake's, and they depend on θ alone, not on the method
+    or the search that found θ.
+    """
+    path = cost.evaluate(theta, backend="batch").ik
+    assert path is not None
+    return cost.evaluate(theta, q_init=path.q, backend="drake")
+
+
+@dataclass
+class Found:
+    """What the restarts found: θ*, each take's final φ there, and the work it took."""
+
+    runs: list[RestartRun]
+    best: int
+    theta: Placement
+    finals: list[CostBreakdown]
+    margin_relaxed: bool
+    evaluations: int
+    frame_solves: int
+    wall_time: float
+    workers: int
+
+
+def final_evaluations(cost: AnyCost, theta: Placement) -> list[CostBreakdown]:
+    """:func:`final_evaluation` of every take at θ, counted as the cost's own work."""
+    if isinstance(cost, PlacementCost):
+        return [final_evaluation(cost, theta)]
+    # Two evaluations, as final_evaluation: the batched path, then Drake's polish.
+    with cost.counting(evaluations=2):
+        return [final_evaluation(c, theta) for c in cost.costs]
+
+
+def frames_reached(finals: list[CostBreakdown]) -> int:
+    """Frames reached, over every take."""
+    return sum(int(f.ik.success.sum()) for f in finals if f.ik is not None)
+
+
+def take_result(
+    cost: PlacementCost,
+    final: CostBreakdown,
+    found: Found,
+    *,
+    robot: Robot,
+    scenario: Scenario,
+    with_cell: Robot | None,
+    metadata: dict,
+) -> PlacementResult:
+    """One take's :class:`PlacementResult` at the θ* the search found."""
+    ik = final.ik
+    assert ik is not None
+    placed = cost.placed(found.theta)
+    return PlacementResult(
+        theta=found.theta,
+        cost=final,
+        times=cost.demo.times.copy(),
+        q=ik.q,
+        position_error=ik.position_error,
+        orientation_error=ik.orientation_error,
+        reachable=ik.success.copy(),
+        placed_demo=placed,
+        history=[run.history for run in found.runs],
+        best_restart=found.best,
+        evaluations=found.evaluations,
+        frame_solves=found.frame_solves,
+        wall_time=found.wall_time,
+        joint_names=list(robot.joint_names),
+        lower_limits=robot.lower_limits.copy(),
+        upper_limits=robot.upper_limits.copy(),
+        velocity_limits=robot.velocity_limits.copy(),
+        robot_name=robot.name,
+        method=scenario.method,
+        metadata={
+            "workers": found.workers,
+            "joint_margin_relaxed": found.margin_relaxed,
+            **metadata,
+        },  # fmt: skip
+        scenario=scenario,
+        human_comfort=cost.human_comfort(placed),
+        **_exact_clearances(robot, with_cell, scenario, cost, placed, ik.q),
+    )
+
+
+def robot_with_cell(robot: Robot, scenario: Scenario) -> tuple[Robot | None, str | None]:
+    """The robot in a diagram that holds the cell's geometry (None: no cell), or why not.
+
+    The cell's geometry must be in the robot's diagram: a robot rebuilt from
+    its source with the cell, or a user's plant that already holds it.
+    """
+    if robot.scene_graph is None or scenario.cell is None:
+        return None, None
+    source = getattr(robot, "source", None)
+    try:
+        return (load_robot(source, cell=scenario.cell) if source is not None else robot), None
+    except DrakeCollabError as err:
+        return None, str(err)
+
+
+def _exact_clearances(
+    robot: Robot,
+    with_cell: Robot | None,
+    scenario: Scenario,
+    cost: PlacementCost,
+    placed: CollaborativeDemo,
+    q: np.ndarray,
+) -> dict[str, np.ndarray | None]:
+    """The reported clearances [m] per frame, by Drake's SceneGraph (None: not measurable)."""
+    config = scenario.clearance
+    out: dict[str, np.ndarray | None] = {"clearance": None, "human_clearance": None}
+    if robot.scene_graph is None:
+        return out
+    if with_cell is not None:
+        try:
+            out["clearance"] = cell_clearance(with_cell, q)
+        except DrakeCollabError as err:
+            # stacklevel: the caller of optimize_placement (via take_result).
+            warnings.warn(f"no cell clearance reported: {err}", PlacementWarning, stacklevel=4)
+    bodies = None
+    if cost.partner_bodies is not None:
+        bodies = {name: placed.bodies[name] for name in cost.partner_bodies}
+    out["human_clearance"] = human_clearance(
+        robot,
+        q,
+        human=placed.human,
+        bodies=bodies,
+        hand_radius=config.hand_radius,
+        exempt_frames=exempt_link_frames(robot, config.exempt_links),
+        in_zone=cost.in_zone,
+    )
+    return out

@@ -1,0 +1,73 @@
+"""The cheaper problems the search solves first: keyframes, and the plain joint limits."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.search.evaluator import AnyCost, for_each_take
+from drake_collab.workspace import plausibility as plausibility
+
+
+def keyframe_cost(cost: AnyCost, keyframes: int | None) -> AnyCost | None:
+    """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
+
+    With N ≤ keyframes every frame is kept (the search stage then differs from
+    the refinement only by its warm starts). None: no search stage.
+    The human term depends only on the first frame, which is always kept.
+    A summed cost: each take on its own keyframes.
+    """
+    if keyframes is None:
+        return None
+    count = int(keyframes)
+    return for_each_take(cost, lambda take: _keyframes_of(take, count))
+
+
+def _keyframes_of(cost: PlacementCost, keyframes: int) -> PlacementCost:
+    demo = cost.demo
+    if demo.num_frames <= keyframes:
+        return cost
+    index = np.unique(np.round(np.linspace(0, demo.num_frames - 1, keyframes)).astype(int))
+    scale = demo.num_frames / len(index)
+    w = cost.weights
+    weights = replace(
+        w,
+        accuracy=w.accuracy * scale,
+        orientation=w.orientation * scale,
+        joints=w.joints * scale,
+        workspace=w.workspace * scale,
+        tempo=w.tempo * scale,
+        clearance=w.clearance * scale,
+    )
+    return PlacementCost(
+        cost.robot,
+        demo.resample_at(demo.times[index]),
+        cost.workspace_model,
+        weights=weights,
+        ik_config=cost.ik_config,
+        batch_config=cost.batch_config,
+        tool_offset=cost.tool_offset,
+        x_center=cost.x_center,
+        z_offset=cost.z_offset,
+        cell=cost.cell,
+        clearance=cost.clearance_config,
+    )
+
+
+def relaxed_cost(cost: PlacementCost) -> PlacementCost:
+    """The same φ with the IK answers inside the plain joint limits (no margin)."""
+    return PlacementCost(
+        cost.robot,
+        cost.demo,
+        cost.workspace_model,
+        weights=cost.weights,
+        ik_config=replace(cost.ik_config, joint_margin=0.0),
+        batch_config=cost.batch_config,
+        tool_offset=cost.tool_offset,
+        x_center=cost.x_center,
+        z_offset=cost.z_offset,
+        cell=cost.cell,
+        clearance=cost.clearance_config,
+    )
