@@ -136,6 +136,8 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         overrides["method"] = args.method
     if args.robot is not None or args.end_effector is not None:
         overrides["robot"] = _robot_source(args.robot, args.end_effector, scenario)
+    if args.no_plausibility_check:
+        overrides["check_plausible"] = False
     scenario = scenario.with_overrides(**overrides).canonical()
     auto = args.robot_body == "auto"
     if auto and args.human is not None and args.partner is None and not _is_plain_demo(args.demo):
@@ -145,12 +147,10 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     demo = load_demo(Path(args.demo), human=args.human,
                      robot=args.partner if auto else args.robot_body)  # fmt: skip
     model = _load_workspace(Path(args.workspace), scenario.seed)
-    options = dict(scenario=scenario, progress=not args.quiet,
-                   check_plausible=not args.no_plausibility_check)  # fmt: skip
     if auto:
         from drake_collab.search.roles import optimize_roles
 
-        best, other = optimize_roles(demo, model, **options)  # type: ignore[arg-type]
+        best, other = optimize_roles(demo, model, scenario, progress=not args.quiet)
         result = best.result
         print(
             f"roles: the robot replaces the {best.robot_part} ({best.role}): cost "
@@ -159,7 +159,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
             f"(difference {other.result.cost.total - best.result.cost.total:+.4g})"
         )
     else:
-        result = optimize_placement(demo, model, **options)  # type: ignore[call-overload]
+        result = optimize_placement(demo, model, scenario, progress=not args.quiet)
     result.save(out, overwrite=True)
     written, timing = write_joint_outputs(result, out.with_name(out.stem + "_joints"),
                                           overwrite=args.overwrite)  # fmt: skip

@@ -149,7 +149,7 @@ def _parameter_value(r: _Reader, kind: int, dims: list[int], offset: int, what: 
     return np.frombuffer(raw, dtype=r.endian + "f4").astype(float)
 
 
-def _parse_layout(data: bytes, path: Path) -> _C3dLayout:
+def _parse_layout(data: bytes, path: Path) -> _C3dLayout:  # noqa: C901 (one flat check per C3D header field)
     """Parse and cross-check the header and every parameter of a C3D file."""
     if len(data) < 2 * _BLOCK:
         raise DataFormatError(

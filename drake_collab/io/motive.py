@@ -479,7 +479,7 @@ def _data_row(
         raise AssertionError("unreachable: a bad cell must have been reported") from None
 
 
-def _parse_take(
+def _parse_take(  # noqa: C901 (one flat check per Motive header row)
     path: Path,
     reader: Iterable[list[str]],
     rows: list[tuple[int, list[str]]],

@@ -301,7 +301,7 @@ def _too_close_frames(result: PlacementResult) -> np.ndarray:
     return flags
 
 
-def show_result(
+def show_result(  # noqa: C901 (one optional layer per argument)
     meshcat: Meshcat,
     result: PlacementResult,
     *,

@@ -324,7 +324,7 @@ class PlacementResult:
         )
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> PlacementResult:
+    def load(cls, path: str | os.PathLike[str]) -> PlacementResult:  # noqa: C901 (one flat check per stored array)
         """Read a result written by :meth:`save`, checking every entry.
 
         A damaged file (truncated, not an NPZ, bad JSON, missing entries, wrong

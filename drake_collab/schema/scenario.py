@@ -146,7 +146,7 @@ class Scenario:
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     check_plausible: bool = True
 
-    def validate(self) -> "Scenario":
+    def validate(self) -> "Scenario":  # noqa: C901 (one flat check per field)
         """Raise :class:`ConfigError` naming the first bad field; return self."""
         sections: dict[str, type] = {
             "weights": CostWeights,

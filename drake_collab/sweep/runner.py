@@ -849,7 +849,7 @@ def _labels_row(job: Job) -> dict[str, Any]:
     }
 
 
-def run_sweep(
+def run_sweep(  # noqa: C901 (being split: sweep/ layout)
     jobs: Iterable[Job],
     out_dir: "str | os.PathLike[str]",
     *,
