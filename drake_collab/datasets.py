@@ -13,6 +13,7 @@ from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io.tabular import load_pose_csv
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.workspace.plausibility import check_recording, despiked_demo
 
 __all__ = ["KTH_RATE_HZ", "KTH_ROLES", "KTH_SEGMENTS", "kth_handover"]
 
@@ -54,7 +55,13 @@ def _kth_pose(folder: Path, stem: str) -> Trajectory:
     )
 
 
-def kth_handover(folder: str | os.PathLike[str], *, robot: str = "giver") -> CollaborativeDemo:
+def kth_handover(
+    folder: str | os.PathLike[str],
+    *,
+    robot: str = "giver",
+    check_plausible: bool = True,
+    despike: bool = False,
+) -> CollaborativeDemo:
     """One handover of the KTH Handovers@RPL dataset (arXiv 2304.02154, MIT licence).
 
     Args:
@@ -73,6 +80,12 @@ def kth_handover(folder: str | os.PathLike[str], *, robot: str = "giver") -> Col
             time column: metres, Z-up, q0..q3 = (x, y, z, w).
         robot: which person the robot replaces, "giver" or "taker"; the robot part is
             that person's right hand, the human part the other person's right hand.
+        check_plausible: warn about wrists faster than 5 m/s, segments whose files are
+            copies of others (an early version of the sample had its ``*_RHand`` files
+            copied from the ``*_LHand`` ones) and people of odd height
+            (:func:`~drake_collab.workspace.plausibility.check_recording`).
+        despike: repair the wrists' speed spikes, with a warning saying what was done
+            (:func:`~drake_collab.workspace.plausibility.despiked_demo`).
 
     Returns a demo whose times are k / 120 s, whose ``bodies`` hold both people's 13
     segments (``"giver/RFArm"``, ``"taker/head"``, ...) and the baton (``"baton"``),
@@ -112,12 +125,17 @@ def kth_handover(folder: str | os.PathLike[str], *, robot: str = "giver") -> Col
         "human_body": f"{human}/RHand",
     }
     try:
-        return CollaborativeDemo(
+        demo = CollaborativeDemo(
             bodies[f"{human}/RHand"],
             bodies[f"{robot}/RHand"],
             name=f"{folder.name} ({robot}: robot)",
             metadata=metadata,
             bodies=bodies,
         )
+        if despike:
+            demo = despiked_demo(demo, source=os.fspath(folder))
     except InvalidInputError as e:
         raise DataFormatError(str(e), path=folder) from None
+    if check_plausible:
+        check_recording(demo, source=os.fspath(folder))
+    return demo

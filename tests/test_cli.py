@@ -210,3 +210,36 @@ def test_demo_will_not_write_into_a_users_folder(tmp_path, capsys):
     assert main(["demo", "--out", str(mine), "--quick"]) == 2
     assert "not empty" in capsys.readouterr().err
     assert (mine / "result.npz").read_bytes() == b"precious"
+
+
+def _one_joint_bvh(path, wrist):
+    """A BVH (Y-up, cm) whose root joint "RightHand" carries a Z-up wrist trajectory [m]."""
+    from scipy.spatial.transform import Rotation
+
+    from drake_collab.io import BvhJoint, save_bvh
+
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # Y-up → Z-up
+    angles = (Rotation.from_matrix(C.T) * wrist.rotations()).as_euler("ZXY", degrees=True)
+    channels = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
+    joint = BvhJoint("RightHand", None, (0.0, 0.0, 0.0), channels)
+    values = np.column_stack([100.0 * wrist.positions @ C, angles])
+    return save_bvh(path, [joint], values, frame_time=float(wrist.nominal_period))
+
+
+@pytest.mark.slow
+def test_optimize_reads_a_take_of_two_bvh_files(optimize_inputs, tmp_path, capsys):
+    f = optimize_inputs
+    demo = synthetic.handover(seed=0).smoothed(0.1).resample(10.0)
+    robot = _one_joint_bvh(tmp_path / "giver.bvh", demo.robot)
+    human = _one_joint_bvh(tmp_path / "taker.bvh", demo.human)
+    out = tmp_path / "result.npz"
+    args = ["optimize", "--demo", str(robot), "--partner-demo", str(human), "--length-unit", "cm",
+            "--workspace", str(f / "model.json"), "--config", str(f / "scenario.yaml"),
+            "--quiet", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    placed = PlacementResult.load(out).placed_demo
+    assert placed.num_frames == demo.num_frames
+    # Placed, the hands are as far apart as in the demo the files were written from.
+    gap = np.linalg.norm(placed.robot.positions - placed.human.positions, axis=1)
+    expected = np.linalg.norm(demo.robot.positions - demo.human.positions, axis=1)
+    np.testing.assert_allclose(gap, expected, atol=1e-9)

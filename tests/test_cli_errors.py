@@ -27,6 +27,14 @@ def inputs(tmp_path_factory):
     (folder / "a_file").write_text("not a folder\n")
     (folder / "folder").mkdir()
     (folder / "bad.yaml").write_text("restarts: [8\n")
+    bvh = (
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
+        " JOINT RightHand\n {\n  OFFSET -40 40 20\n  CHANNELS 0\n }\n}\nMOTION\nFrames: 2\n"
+        "Frame Time: 0.1\n0 95 0\n10 95 0\n"
+    )
+    (folder / "a.bvh").write_text(bvh)
+    (folder / "b.bvh").write_text(bvh.replace("OFFSET -40", "OFFSET 40"))
+    (folder / "cut.bvh").write_text(bvh[:-4])
     return folder
 
 
@@ -78,6 +86,39 @@ CASES = {
     "ik of garbage": ["ik", "--poses", "{f}/garbage.csv", "--out", "{t}/q.csv"],
     "ik of a missing file": ["ik", "--poses", "{f}/missing.csv", "--out", "{t}/q.csv"],
     "demo into a file": ["demo", "--quick", "--out", "{f}/a_file"],
+    "one BVH file": [*OPT[:2], "{f}/a.bvh", *OPT[3:], "--length-unit", "cm", "--out", "{t}/r.npz"],
+    "a partner for a demo npz": [*OPT, "--partner-demo", "{f}/b.bvh", "--out", "{t}/r.npz"],
+    "BVH without a unit": [
+        *OPT[:2],
+        "{f}/a.bvh",
+        *OPT[3:],
+        "--partner-demo",
+        "{f}/b.bvh",
+        "--out",
+        "{t}/r.npz",
+    ],  # fmt: skip
+    "BVH cut off": [
+        *OPT[:2],
+        "{f}/cut.bvh",
+        *OPT[3:],
+        "--partner-demo",
+        "{f}/b.bvh",
+        "--length-unit",
+        "cm",
+        "--out",
+        "{t}/r.npz",
+    ],  # fmt: skip
+    "BVH in odd units": [
+        *OPT[:2],
+        "{f}/a.bvh",
+        *OPT[3:],
+        "--partner-demo",
+        "{f}/b.bvh",
+        "--length-unit",
+        "furlong",
+        "--out",
+        "{t}/r.npz",
+    ],  # fmt: skip
 }
 
 
@@ -96,6 +137,7 @@ def test_broken_input_is_one_line_and_exit_2(inputs, tmp_path, capsys, case):
 _WORDS = st.sampled_from(
     ["optimize", "report", "ik", "demo", "sweep", "--demo", "--workspace", "--out", "--seed",
      "--restarts", "--robot", "--human", "--robot-body", "--config", "--poses", "--method",
+     "--partner-demo", "--length-unit", "--despike", "x.bvh", "cm",
      "-1", "0", "3", "nan", "x", "", "iiwa14", "ur5", "paper", "--quiet", "--quick"]
 )  # fmt: skip
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pickle
+import shutil
+import warnings
 
 import numpy as np
 import pytest
@@ -10,7 +12,9 @@ from scipy.spatial.transform import Rotation
 
 from drake_collab import CollaborativeDemo, DataFormatError, InvalidInputError, Trajectory
 from drake_collab.datasets import KTH_RATE_HZ, KTH_SEGMENTS, kth_handover
+from drake_collab.exceptions import PlausibilityWarning
 from drake_collab.io import load_demo, load_demo_npz, save_demo_npz
+from drake_collab.workspace.plausibility import check_statures, estimated_statures
 
 N = 60  # frames of the synthetic folder (0.5 s at 120 Hz)
 
@@ -24,8 +28,17 @@ def write_pose(path, positions, quaternions_xyzw):
     path.write_text("\n".join(lines) + "\n")
 
 
+# Where each segment of a 1.7 m person sits (x forward, y left, z up) [m]: arms hanging.
+SEGMENT_AT = {
+    "hip": (0, 0, 0.9), "ab": (0, 0, 1.05), "chest": (0, 0, 1.25), "neck": (0, 0, 1.45),
+    "head": (0, 0, 1.55), "LShoulder": (0, 0.05, 1.42), "LUArm": (0, 0.18, 1.4),
+    "LFArm": (0, 0.18, 1.12), "LHand": (0, 0.18, 0.88), "RShoulder": (0, -0.05, 1.42),
+    "RUArm": (0, -0.18, 1.4), "RFArm": (0, -0.18, 1.12), "RHand": (0, -0.18, 0.88),
+}  # fmt: skip
+
+
 def kth_folder(tmp_path, frames=N):
-    """A folder in the dataset's layout: each body at its own height, turning about z."""
+    """A folder in the dataset's layout: two people's segments, each wobbling its own way."""
     folder = tmp_path / "handover_007"
     folder.mkdir(parents=True)
     t = np.arange(frames) / KTH_RATE_HZ
@@ -35,7 +48,9 @@ def kth_folder(tmp_path, frames=N):
         + ["baton"]
     ):
         side = -0.5 if stem.startswith("giver") else 0.5
-        p = np.column_stack([side + 0.1 * t, 0.01 * i + 0 * t, 0.8 + 0.02 * i + 0 * t])
+        at = np.array(SEGMENT_AT.get(stem.partition("_")[2], (0, 0, 1.0)), dtype=float)
+        wobble = 0.01 * np.sin(2 * np.pi * (1 + 0.2 * i) * t)  # no two bodies move alike
+        p = at + np.column_stack([side + 0.1 * t, wobble, 0 * t])
         write_pose(folder / f"{stem}_pose_saved.csv", p, yaw.as_quat())  # scipy: (x, y, z, w)
     (folder / "Wrench_giver_saved.csv").write_text("Fx,Fy,Fz,Tx,Ty,Tz\n0,0,0,0,0,0\n")
     return folder
@@ -167,3 +182,60 @@ def test_active_segment_of_the_kth_sample(realdata):
     assert t0 < demo.times[np.argmin(gap)] < t1
     assert all(b.num_frames == active.num_frames for b in active.bodies.values())
     assert active.metadata["robot_role"] == "giver"
+
+
+# -- defects of real recordings ------------------------------------------------------------------
+
+
+def test_right_hand_files_copied_from_the_left_ones_are_named(tmp_path):
+    """An early version of the KTH sample: every *_RHand file a byte copy of *_LHand."""
+    folder = kth_folder(tmp_path)
+    for person in ("giver", "taker"):
+        shutil.copy(
+            folder / f"{person}_LHand_pose_saved.csv", folder / f"{person}_RHand_pose_saved.csv"
+        )
+    with pytest.warns(
+        PlausibilityWarning,
+        match=r"copies: 'giver/LHand' and 'giver/RHand' are identical; 'taker/LHand' and "
+        r"'taker/RHand' are identical \(the human and robot parts among them\)",
+    ):
+        demo = kth_handover(folder)
+    hint = r"; the hand tracks are copies \('giver/LHand' and 'giver/RHand' are identical; "
+    with pytest.raises(InvalidInputError, match=r"neither hand moves faster .*" + hint):
+        demo.active_segment()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        kth_handover(folder, check_plausible=False)
+
+
+def test_active_segment_says_why_the_hands_do_not_move():
+    # Hands that hardly move: the threshold.
+    still = reach_demo().trim(0.0, 1.9)
+    with pytest.raises(InvalidInputError, match="fastest: .* lower the threshold$"):
+        still.active_segment()
+    # Metres read as millimetres: a reach of 0.6 mm.
+    tiny = reach_demo(noise=0.0)
+    tiny = CollaborativeDemo(
+        Trajectory(tiny.times, tiny.human.positions * 1e-3),
+        Trajectory(tiny.times, tiny.robot.positions * 1e-3),
+    )
+    with pytest.raises(InvalidInputError, match=r"the hands span only 0.001 m: check the units"):
+        tiny.active_segment()
+    # Frozen tracks.
+    t = np.arange(10) / 10.0
+    frozen = CollaborativeDemo(Trajectory(t, np.ones((10, 3))), Trajectory(t, np.zeros((10, 3))))
+    with pytest.raises(InvalidInputError, match="the hand tracks never change"):
+        frozen.active_segment()
+
+
+def test_statures_from_the_arms(realdata):
+    demo = kth_handover(realdata / "kth_handover_sample")
+    heights = estimated_statures(demo.bodies)
+    assert sorted(heights) == ["giver", "taker"]
+    for height, how in heights.values():
+        assert 1.55 < height < 1.7 and "upper arm + forearm" in how
+    # A skeleton at 0.7 of that size is named, with the factor that would fix it.
+    small = {name: traj.positions * 0.7 for name, traj in demo.bodies.items()}
+    with pytest.warns(PlausibilityWarning, match=r"skeleton 'giver' is 1.1\d m tall \(estimated "
+                      r"from its arms.*scaled by 1.4\d it would be 1.7 m"):  # fmt: skip
+        check_statures(estimated_statures(small))

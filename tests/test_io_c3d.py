@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drake_collab import DataFormatError, InvalidInputError
-from drake_collab.exceptions import DrakeCollabError, GapTooLongError
+from drake_collab.exceptions import DrakeCollabError, GapTooLongError, PlausibilityWarning
 from drake_collab.io import load_c3d, load_demo, load_points
 
 RATE = 100.0
@@ -302,3 +302,17 @@ def _edit(data: bytes, edits) -> bytearray:
     for at, value in edits:
         out[at] = value
     return out
+
+
+def test_a_marker_speed_spike_is_named_and_can_be_despiked(tmp_path):
+    positions = positions_mm()
+    positions[10:12, 1, 2] += 200.0  # two frames 20 cm off: 20 m/s out and back
+    path = write_c3d(tmp_path / "s.c3d", positions)
+    with pytest.warns(
+        PlausibilityWarning,
+        match=r"the robot wrist \('RWRI'\) moves faster than 5 m/s.*frames 10–11 \(t = 0.1–0.11",
+    ):
+        load_demo(path, human="LWRI", robot="RWRI")
+    with pytest.warns(PlausibilityWarning, match=r"despiked: the robot wrist \('RWRI'\)"):
+        fixed = load_demo(path, human="LWRI", robot="RWRI", despike=True)
+    np.testing.assert_allclose(fixed.robot.positions, positions_mm()[:, 1] / 1e3, atol=1e-6)

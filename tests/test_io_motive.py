@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from drake_collab import CollaborativeDemo, DataFormatError, InvalidInputError, Trajectory
 from drake_collab import synthetic as syn
-from drake_collab.exceptions import DrakeCollabError, GapTooLongError
+from drake_collab.exceptions import DrakeCollabError, GapTooLongError, PlausibilityWarning
 from drake_collab.io import (
     load_demo,
     load_demo_motive,
@@ -575,3 +575,48 @@ def test_readers_never_raise_anything_but_our_errors(tmp_path, data):
                 reader(path)
         except DrakeCollabError:
             pass
+
+
+# -- defects of real recordings -------------------------------------------------------------------
+
+
+def _two_bodies(t, a, b):
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    return {"A": Trajectory(t, a, q), "B": Trajectory(t, b, q)}
+
+
+def test_speed_spikes_are_named_and_despike_interpolates_across_them(tmp_path):
+    t = np.arange(60) / 100.0
+    a = np.column_stack([0.3 + 0.2 * t, 0.1 + 0 * t, 1.0 + 0 * t])
+    a[30:33, 2] += 0.3  # three frames 30 cm off (a marker swap): 30 m/s out and back
+    b = np.column_stack([1.0 - 0.2 * t, 0.2 * np.sin(3 * t), 1.1 + 0 * t])
+    path = save_motive_csv(tmp_path / "s.csv", _two_bodies(t, a, b), frame_rate=100.0)
+    with pytest.warns(
+        PlausibilityWarning,
+        match=r"the robot wrist \('A'\) moves faster than 5 m/s.* in frames 30–32 \(t = "
+        r"0.3–0.32 s\) up to 30 m/s; pass despike=True",
+    ):
+        demo = load_demo_motive(path, human="B", robot="A")
+    assert demo.robot.positions[31, 2] == pytest.approx(1.3)  # warned, not changed
+    with pytest.warns(PlausibilityWarning, match=r"despiked: .*frames 30–32.*interpolated"):
+        fixed = load_demo_motive(path, human="B", robot="A", despike=True)
+    np.testing.assert_allclose(fixed.robot.positions[:, 2], 1.0, atol=1e-8)
+    assert fixed.num_frames == 60 and "frames 30–32" in fixed.metadata["despiked"][0]
+    with pytest.warns(PlausibilityWarning, match="despiked"):  # said even when not checking
+        via_dispatch = load_demo(path, human="B", robot="A", despike=True, check_plausible=False)
+    np.testing.assert_array_equal(via_dispatch.robot.positions, fixed.robot.positions)
+
+
+def test_a_body_copied_over_another_is_named(tmp_path):
+    t = np.arange(60) / 100.0
+    b = np.column_stack([1.0 - 0.2 * t, 0.2 * np.sin(3 * t), 1.1 + 0 * t])
+    path = save_motive_csv(tmp_path / "c.csv", _two_bodies(t, b + [0.5, 0, 0], b), frame_rate=100.0)
+    with pytest.warns(
+        PlausibilityWarning,
+        match=r"copies: 'B' and 'A' are identical up to a constant offset \(0.5, 0, 0\) m \(the "
+        r"human and robot parts among them\); was a file copied over another\?",
+    ):
+        load_demo_motive(path, human="B", robot="A")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_demo_motive(path, human="B", robot="A", check_plausible=False)

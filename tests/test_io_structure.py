@@ -41,7 +41,7 @@ def test_no_import_cycles_in_io():
     cycles = [m for m in graph if reaches(m, m, {m})]
     assert cycles == [], f"import cycles through {cycles}: {graph}"
     # Only the dispatcher (and the package) import the format modules.
-    importers = {m for m, deps in graph.items() if deps & {"motive", "c3d", "tabular"}}
+    importers = {m for m, deps in graph.items() if deps & {"motive", "c3d", "tabular", "bvh"}}
     assert importers == {"formats"}
 
 

@@ -1,5 +1,7 @@
 """Plain CSV / NPZ readers and writers: exact round trips and errors that say where."""
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -7,7 +9,7 @@ from hypothesis import strategies as st
 
 from drake_collab import CollaborativeDemo, DataFormatError, InvalidInputError, Trajectory
 from drake_collab import synthetic as syn
-from drake_collab.exceptions import DrakeCollabError, GapTooLongError
+from drake_collab.exceptions import DrakeCollabError, GapTooLongError, PlausibilityWarning
 from drake_collab.io import (
     load_demo,
     load_demo_csv,
@@ -448,3 +450,28 @@ def _edited(data: bytes, edits) -> bytes:
     for at, value in edits:
         out[at] = value
     return bytes(out)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_our_own_demo_files_are_checked_for_spikes_and_copies(tmp_path, suffix):
+    demo = syn.handover(seed=0)
+    p = demo.human.positions.copy()
+    p[100, 0] += 0.5  # one frame half a metre off
+    spiky = CollaborativeDemo(Trajectory(demo.times, p, demo.human.quaternions), demo.robot)
+    save = save_demo_csv if suffix == ".csv" else save_demo_npz
+    path = save(tmp_path / f"d{suffix}", spiky)
+    with pytest.warns(PlausibilityWarning, match=r"the human wrist moves faster than 5 m/s.* "
+                      r"frame 100 \(t = 0.8333 s\) up to 60.4 m/s"):  # fmt: skip
+        load_demo(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the format's own reader reads, load_demo checks
+        (load_demo_csv if suffix == ".csv" else load_demo_npz)(path)
+    with pytest.warns(PlausibilityWarning, match="despiked"):
+        fixed = load_demo(path, despike=True)
+    np.testing.assert_allclose(fixed.human.positions[100], demo.human.positions[100], atol=5e-3)
+    # The robot part a copy of the human part, moved by 10 cm: named.
+    copied = CollaborativeDemo(demo.human, demo.human.transformed([0.1, 0.0, 0.0]))
+    path = save(tmp_path / f"c{suffix}", copied)
+    with pytest.warns(PlausibilityWarning, match=r"'human' and 'robot' are identical up to a "
+                      r"constant offset \(0.1, 0, 0\) m"):  # fmt: skip
+        load_demo(path)

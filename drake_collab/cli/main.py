@@ -111,7 +111,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     # Every setting and the output path are checked before the search starts.
     if out.suffix != ".npz":
         raise DrakeCollabError(f"--out {out}: a result is written as .npz")
-    _refuse_input_overwrite(out, args.demo, args.workspace, args.config)
+    _refuse_input_overwrite(out, args.demo, args.partner_demo, args.workspace, args.config)
     if out.exists() and not args.overwrite:
         raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
     checked_output(out, overwrite=args.overwrite)
@@ -138,12 +138,33 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         overrides["robot"] = _robot_source(args.robot, args.end_effector, scenario)
     scenario = scenario.with_overrides(**overrides).canonical()
     auto = args.robot_body == "auto"
-    if auto and args.human is not None and args.partner is None and not _is_plain_demo(args.demo):
+    bvh = Path(args.demo).suffix.lower() == ".bvh"
+    if bvh and args.partner_demo is None:
         raise DrakeCollabError(
-            "--robot-body auto needs both partners of a motion-capture take: --human A --partner B"
+            "a BVH demonstration is two files, one per person: --demo ROBOT_PERSON.bvh "
+            "--partner-demo HUMAN_PERSON.bvh --length-unit UNIT"
         )
+    if not bvh and (args.partner_demo is not None or args.length_unit is not None):
+        raise DrakeCollabError(
+            f"--partner-demo and --length-unit are for BVH demonstrations; {args.demo} is not one"
+        )
+    if auto and args.human is not None and args.partner is None and not _is_plain_demo(args.demo):
+        if not bvh:  # a BVH skeleton's right wrist is found by its name
+            raise DrakeCollabError(
+                "--robot-body auto needs both partners of a motion-capture take: --human A "
+                "--partner B"
+            )
+    length_unit: str | float | None = args.length_unit
+    if length_unit is not None:
+        try:
+            length_unit = float(length_unit)
+        except ValueError:
+            pass  # a unit's name
     demo = load_demo(Path(args.demo), human=args.human,
-                     robot=args.partner if auto else args.robot_body)  # fmt: skip
+                     robot=args.partner if auto else args.robot_body,
+                     partner_file=args.partner_demo, length_unit=length_unit,
+                     despike=args.despike,
+                     check_plausible=not args.no_plausibility_check)  # fmt: skip
     model = _load_workspace(Path(args.workspace), scenario.seed)
     options = dict(scenario=scenario, progress=not args.quiet,
                    check_plausible=not args.no_plausibility_check)  # fmt: skip
@@ -223,15 +244,39 @@ def build_parser() -> argparse.ArgumentParser:
     opt.add_argument(
         "--demo",
         required=True,
-        help="demonstration: Motive CSV, demo CSV (part,t,x,...), NPZ or C3D",
+        help="demonstration: Motive CSV, demo CSV (part,t,x,...), NPZ, C3D, or the BVH of "
+        "the person the robot replaces (with --partner-demo)",
     )
-    opt.add_argument("--human", help="Motive rigid body (or C3D marker) of the human part")
+    opt.add_argument(
+        "--partner-demo",
+        default=None,
+        help="with a BVH --demo: the BVH of the partner who stays human (one person per "
+        "file, one world frame)",
+    )
+    opt.add_argument(
+        "--length-unit",
+        default=None,
+        help="BVH files' length unit (they carry none): m, cm, mm, in, metres per file unit "
+        "(e.g. 0.01), or auto (from the skeleton's height, with a warning)",
+    )
+    opt.add_argument(
+        "--human",
+        help="Motive rigid body (or C3D marker) of the human part; BVH: a joint of "
+        "--partner-demo (default: its right wrist, found by name: RightHand, rHand, ...)",
+    )
     opt.add_argument(
         "--robot-body",
-        help="Motive rigid body / bone (or C3D marker) of the robot part; 'auto': "
-        "place both role assignments and keep the better",
+        help="Motive rigid body / bone (or C3D marker) of the robot part; BVH: a joint of "
+        "--demo (default: its right wrist); 'auto': place both role assignments and keep the "
+        "better",
     )
     opt.add_argument("--partner", help="with --robot-body auto: the other partner's body")
+    opt.add_argument(
+        "--despike",
+        action="store_true",
+        help="repair wrist speeds above 5 m/s: cut such runs off at the take's start and end, "
+        "interpolate across those inside (a warning says what was done)",
+    )
     opt.add_argument(
         "--workspace",
         required=True,

@@ -64,6 +64,7 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 
 from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
+from drake_collab.motion.segments import segment_key
 from drake_collab.motion.trajectory import Trajectory
 from drake_collab.schema.cell import CELL_MODEL_NAME
 from drake_collab.schema.clearance import HandoverZone
@@ -131,19 +132,6 @@ SEGMENT_CHAINS: tuple[tuple[str, str | None, str], ...] = (
 )
 
 _PARENT = {distal: proximal for proximal, distal, _ in SEGMENT_CHAINS if distal is not None}
-
-_CENTRAL_ALIASES = {
-    "hip": "hip", "hips": "hip", "pelvis": "hip",
-    "ab": "ab", "abdomen": "ab", "spine": "ab",
-    "chest": "chest", "thorax": "chest",
-    "neck": "neck", "head": "head",
-}  # fmt: skip
-_LIMB_ALIASES = {
-    "shoulder": "Shoulder", "clavicle": "Shoulder",
-    "uarm": "UArm", "upperarm": "UArm", "arm": "UArm",
-    "farm": "FArm", "forearm": "FArm", "lowerarm": "FArm",
-    "hand": "Hand", "wrist": "Hand",
-}  # fmt: skip
 
 # A capsule shorter than this [m] is registered at this length (Drake's Capsule
 # needs a positive length): an error of half of it at most.
@@ -438,18 +426,6 @@ class PartnerGeometry:
         return int(self.hand.shape[0])
 
 
-def _segment_key(name: str) -> tuple[str, str] | None:
-    """(person, canonical segment) for a body name like ``"taker/RFArm"``; None: not a segment."""
-    person, _, segment = name.rpartition("/")
-    key = segment.lower().replace("_", "").replace(" ", "").replace("-", "")
-    if key in _CENTRAL_ALIASES:
-        return person, _CENTRAL_ALIASES[key]
-    for prefix, side in (("left", "L"), ("right", "R"), ("l", "L"), ("r", "R")):
-        if key.startswith(prefix) and key[len(prefix) :] in _LIMB_ALIASES:
-            return person, side + _LIMB_ALIASES[key[len(prefix) :]]
-    return None
-
-
 def partner_bodies(
     bodies: Mapping[str, Trajectory | npt.ArrayLike], person: str
 ) -> dict[str, Trajectory | npt.ArrayLike]:
@@ -496,8 +472,9 @@ def partner_geometry(
             (N, 3) positions [m], on the same frames. Names are
             ``"<person>/<segment>"`` or ``"<segment>"``, the segment one of hip, ab,
             chest, neck, head, L/R Shoulder, UArm, FArm, Hand (aliases such as
-            pelvis, RForearm, LeftUpperArm, RightHand are understood, case and
-            ``_`` ignored). Other names (a baton, markers) are ignored. Capsules
+            pelvis, RForearm, LeftUpperArm, RightHand, BVH's rShldr are understood,
+            case and ``_`` ignored: :func:`~drake_collab.motion.segments.segment_key`).
+            Other names (a baton, markers) are ignored. Capsules
             join consecutive segment origins (:data:`SEGMENT_CHAINS`): trunk
             hip–ab–chest–neck, neck–head, per arm shoulder–upper arm–forearm–hand,
             and the head and each hand extend 0.10 m beyond their origin along
@@ -514,7 +491,7 @@ def partner_geometry(
     radii = _segment_radii(segment_radius)
     people: dict[str, dict[str, np.ndarray]] = {}
     for name, value in (bodies or {}).items():
-        key = _segment_key(name)
+        key = segment_key(name)
         if key is None:
             continue
         person, segment = key

@@ -27,7 +27,9 @@ from drake_collab.exceptions import (
     GapTooLongError,
     InvalidInputError,
 )
+from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import GAP_FACTOR, TIME_TOL, Trajectory
+from drake_collab.workspace.plausibility import check_demo, check_recording, despiked_demo
 
 PathLike = str | os.PathLike[str]
 OnLongGap = Literal["raise", "drop"]
@@ -373,6 +375,54 @@ def check_different_bodies(human: str, robot: str, *, what: str) -> None:
             f"human= and robot= both name the {what} {human!r}: the two parts of a "
             "demonstration must be two different bodies"
         )
+
+
+# -- plausibility -----------------------------------------------------------------------------
+
+
+def checked_demo(
+    demo: CollaborativeDemo,
+    *,
+    path: PathLike,
+    units: str | None,
+    check_plausible: bool,
+    despike: bool,
+    statures: Mapping[str, tuple[float, str]] | None = None,
+    unit_argument: str = "length_units",
+) -> CollaborativeDemo:
+    """A reader's last step: despike when asked, then the plausibility checks.
+
+    Args:
+        units: what the file says its lengths are in (for the hint of the unit check,
+            which raises); None skips that check (the project's own files).
+        check_plausible: False skips every check ("the data really are like this").
+        despike: repair the wrists' speed spikes
+            (:func:`~drake_collab.workspace.plausibility.despiked_demo`).
+        statures: person → (height [m], how it was measured), for readers that
+            measure it (BVH); the other persons' are estimated from their arms.
+        unit_argument: the reader's argument that overrides the unit (for the hint).
+
+    The unit check raises DataFormatError naming the file; speed spikes, copied
+    tracks and odd heights are PlausibilityWarnings naming it.
+    """
+    if despike:
+        try:
+            demo = despiked_demo(demo, source=os.fspath(path))
+        except InvalidInputError as e:
+            raise DataFormatError(str(e)) from None
+    if not check_plausible:
+        return demo
+    if units is not None:
+        hint = (
+            f"the file says its lengths are in {units}: pass {unit_argument}= if that is "
+            "wrong, or check_plausible=False if the data really are like this"
+        )
+        try:
+            check_demo(demo, strict=True, hint=hint)
+        except InvalidInputError as e:
+            raise DataFormatError(str(e), path=path) from None
+    check_recording(demo, statures=statures, source=os.fspath(path))
+    return demo
 
 
 # -- files ------------------------------------------------------------------------------------

@@ -66,6 +66,7 @@ from drake_collab.io._common import (
     check_different_bodies,
     check_max_gap,
     check_rate,
+    checked_demo,
     default_on_long_gap,
     filled_track,
     filled_tracks,
@@ -77,7 +78,7 @@ from drake_collab.io._common import (
 )
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import TIME_TOL, Trajectory
-from drake_collab.workspace.plausibility import check_demo
+from drake_collab.workspace.plausibility import estimated_statures
 
 __all__ = [
     "EULER_ORDERS",
@@ -778,22 +779,6 @@ def _part(take: MotiveTake, name: str, max_gap: float) -> Trajectory:
     raise take.unknown([name], "rigid body, bone or marker")
 
 
-def plausible_demo(
-    demo: CollaborativeDemo, *, path: Path, units: str, check_plausible: bool
-) -> None:
-    """Refuse a demo whose hands do not move like a person's in metres (wrong file units?)."""
-    if not check_plausible:
-        return
-    hint = (
-        f"the file says its lengths are in {units}: pass length_units= if that label is "
-        "wrong, or check_plausible=False if the data really are like this"
-    )
-    try:
-        check_demo(demo, strict=True, hint=hint)
-    except InvalidInputError as e:
-        raise DataFormatError(str(e), path=path) from None
-
-
 def load_demo_motive(
     path: PathLike,
     *,
@@ -805,6 +790,7 @@ def load_demo_motive(
     y_up: bool = True,
     rotation_type: str | None = None,
     check_plausible: bool = True,
+    despike: bool = False,
 ) -> CollaborativeDemo:
     """Load a collaborative demonstration from two bodies of one Motive export.
 
@@ -819,6 +805,12 @@ def load_demo_motive(
         check_plausible: refuse hands that do not move like a person's in metres
             (see :func:`drake_collab.workspace.plausibility.check_demo`) — typically a file
             labelled Millimeters that holds metres; pass False if the data are right.
+            Speed spikes, copied tracks and skeletons of odd height (from their arm
+            bones) are warned about
+            (:func:`~drake_collab.workspace.plausibility.check_recording`).
+        despike: cut off the wrists' speed spikes at the start and end of the take and
+            interpolate across those inside it, with a warning saying what was done
+            (:func:`~drake_collab.workspace.plausibility.despiked_demo`).
 
     The demo spans the frames where both bodies are tracked (after gap filling).
     """
@@ -853,8 +845,16 @@ def load_demo_motive(
             h, r, rate_hz=take.frame_rate, name=label, metadata=metadata
         )
     units = length_units if length_units is not None else take.header.get("Length Units", "?")
-    plausible_demo(demo, path=take.path, units=repr(units), check_plausible=check_plausible)
-    return demo
+    # The skeletons' heights from their arm bones (a skeleton's bones are "<name>:<bone>").
+    statures = estimated_statures({name: bone[:, :3] for name, bone in take.bones.items()})
+    return checked_demo(
+        demo,
+        path=take.path,
+        units=repr(units),
+        check_plausible=check_plausible,
+        despike=despike,
+        statures=statures,
+    )
 
 
 # -- writing ----------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ import numpy.typing as npt
 
 from drake_collab.exceptions import InvalidInputError
 from drake_collab.geometry.placement import Placement
+from drake_collab.motion.defects import copied_tracks, demo_tracks
 from drake_collab.motion.trajectory import TIME_TOL, Trajectory
 
 __all__ = ["CollaborativeDemo", "MIN_FRAMES"]
@@ -249,7 +250,9 @@ class CollaborativeDemo:
         Real takes start and end with seconds of standing still; trimming them keeps
         the placement search on the collaboration itself. Both parts and every body
         are trimmed. Raises InvalidInputError when neither hand ever moves faster
-        than ``speed_threshold``.
+        than ``speed_threshold``, with the likely cause: hand tracks that are copies
+        of other tracks, tracks that never change, a span of less than a centimetre
+        (units), or else a threshold too high.
         """
         threshold, pad, width = float(speed_threshold), float(margin), float(window)
         if not (np.isfinite(threshold) and threshold > 0.0):
@@ -276,13 +279,33 @@ class CollaborativeDemo:
             peak = max(float(s.max()) for s in speeds)
             raise InvalidInputError(
                 f"neither hand moves faster than speed_threshold={threshold:g} m/s "
-                f"(fastest: {peak:.3g} m/s over {width:g} s); lower the threshold or check "
-                "the units"
+                f"(fastest: {peak:.3g} m/s over {width:g} s); {self._still_hint()}"
             )
         first, last = np.flatnonzero(moving)[[0, -1]]
         t0 = max(float(t[first]) - pad, float(t[0]))
         t1 = min(float(t[last]) + pad, float(t[-1]))
         return self.trim(t0, t1)
+
+    def _still_hint(self) -> str:
+        """Why the hands may not move: copied tracks, frozen tracks, units, or the threshold."""
+        tracks, parts = demo_tracks(self)
+        names = {name: part for part, name in parts.items()}
+        copies = [c for c in copied_tracks(tracks) if c.a in names or c.b in names]
+        if copies:
+            said = "; ".join(c.describe() for c in copies[:4])
+            return f"the hand tracks are copies ({said}): was a file copied over another?"
+        both = np.vstack([self.human.positions, self.robot.positions])
+        if (
+            not np.ptp(self.human.positions, axis=0).any()
+            and not np.ptp(self.robot.positions, axis=0).any()
+        ):
+            return "the hand tracks never change: were they tracked at all?"
+        extent = float(np.max(np.ptp(both, axis=0)))
+        if extent < 0.01:
+            return (
+                f"the hands span only {extent:.3g} m: check the units (metres read as millimetres?)"
+            )
+        return "lower the threshold"
 
     def transformed(
         self, theta: Placement | npt.ArrayLike, *, z_offset: float = 0.0

@@ -20,34 +20,70 @@ The limits, all in metres (cell frame W or demonstration frame D, z up):
   lengths (see :func:`characteristic_length`) within a factor
   :data:`MAX_SCALE_RATIO` (20) of each other — millimetres against metres is
   a factor 1000, centimetres 100, inches 39.
+
+Real recordings carry other defects, which the readers warn about
+(:func:`check_recording`, a :class:`PlausibilityWarning` for each kind):
+
+* wrists faster than :data:`MAX_WRIST_SPEED` (5 m/s) from one frame to the next
+  (the KTH handovers peak at 2.5 m/s), named with their frames;
+  :func:`despiked_demo` cuts such runs off at the start and end of a take and
+  interpolates across them inside it (see :mod:`drake_collab.motion.defects`);
+* tracks identical to another's, or identical up to a constant offset (a file
+  copied over another);
+* a skeleton whose height is off for a person (:data:`PERSON_HEIGHT_RANGE`,
+  1.4 … 2.1 m), named with the scale that would make it
+  :data:`TYPICAL_HEIGHT` (1.7 m). A reader that knows the height passes it
+  (a BVH skeleton's rest pose); otherwise it is estimated from the arms: upper
+  arm + forearm (shoulder to elbow to wrist joint) is :data:`ARM_FRACTION`
+  (0.30) of the height — the KTH sample's two people and the Motive 1.25
+  skeleton in ``../shared/realdata`` have 0.48–0.50 m, so 1.59–1.65 m.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from drake_collab.exceptions import InvalidInputError, PlausibilityWarning
+from drake_collab.motion.defects import copied_tracks, demo_tracks, repaired, speed_spikes
+from drake_collab.motion.demo import MIN_FRAMES, CollaborativeDemo
+from drake_collab.motion.segments import segment_key
 
 __all__ = [
+    "ARM_FRACTION",
     "DEMO_EXTENT_RANGE",
     "MAX_SCALE_RATIO",
+    "MAX_WRIST_SPEED",
+    "PERSON_HEIGHT_RANGE",
+    "TYPICAL_HEIGHT",
     "WORKSPACE_EXTENT_RANGE",
     "WRIST_HEIGHT_RANGE",
     "PlausibilityWarning",
     "characteristic_length",
+    "check_copies",
     "check_demo",
+    "check_recording",
     "check_scale",
+    "check_statures",
     "check_workspace_points",
+    "check_wrist_speeds",
+    "despiked_demo",
+    "estimated_statures",
 ]
 
 WRIST_HEIGHT_RANGE = (-0.5, 2.5)
 DEMO_EXTENT_RANGE = (0.01, 5.0)
 WORKSPACE_EXTENT_RANGE = (0.01, 20.0)
 MAX_SCALE_RATIO = 20.0
+MAX_WRIST_SPEED = 5.0
+PERSON_HEIGHT_RANGE = (1.4, 2.1)
+TYPICAL_HEIGHT = 1.7
+ARM_FRACTION = 0.30
 
 _AXES = "xyz"
 _DEFAULT_HINT = "pass check_plausible=False if the data really are like this"
@@ -222,3 +258,303 @@ def check_scale(
             f"apart (more than {max_ratio:g}): are both in metres?"
         )
     return _report(problems, what="workspace and demonstration scales", strict=strict, hint=hint)
+
+
+# -- defects of real recordings -----------------------------------------------------------------
+
+_DESPIKE_HINT = (
+    "pass despike=True (CLI: --despike) to cut such runs off at the start or end of the take "
+    "and interpolate across those inside it, or check_plausible=False if the hands really "
+    "move like this"
+)
+
+
+def _warn(problems: list[str], *, what: str, strict: bool, hint: str) -> list[str]:
+    if problems:
+        message = f"{what}: {'; '.join(problems)}; {hint}"
+        if strict:
+            raise InvalidInputError(message)
+        warnings.warn(message, PlausibilityWarning, stacklevel=3)
+    return problems
+
+
+def _what(demo: Any, source: str | None) -> str:
+    name = getattr(demo, "name", "")
+    label = f"demonstration {name!r}" if name else "demonstration"
+    return f"{source}: {label}" if source else label
+
+
+def _frames(times: np.ndarray, first: int, last: int) -> str:
+    if first == last:
+        return f"frame {first} (t = {times[first]:.4g} s)"
+    return f"frames {first}–{last} (t = {times[first]:.4g}–{times[last]:.4g} s)"
+
+
+def _part_label(demo: Any, part: str) -> str:
+    metadata = getattr(demo, "metadata", None) or {}
+    body = metadata.get(f"{part}_body", metadata.get(f"{part}_marker"))
+    return f"the {part} wrist ({body!r})" if isinstance(body, str) and body else f"the {part} wrist"
+
+
+def check_wrist_speeds(
+    demo: Any,
+    *,
+    max_speed: float = MAX_WRIST_SPEED,
+    strict: bool = False,
+    hint: str = _DESPIKE_HINT,
+    source: str | None = None,
+) -> list[str]:
+    """Check that neither wrist of a demonstration moves faster than ``max_speed`` [m/s].
+
+    Speeds are frame-to-frame steps (see :func:`~drake_collab.motion.defects.speed_spikes`);
+    each run of fast steps is named with its frames (0-based) and times [s]. Returns
+    the problems found; warns (:class:`PlausibilityWarning`) or, with ``strict``,
+    raises :class:`InvalidInputError`. ``source`` (e.g. the file) starts the message.
+    """
+    limit = float(max_speed)
+    if not (np.isfinite(limit) and limit > 0.0):
+        raise InvalidInputError(f"max_speed must be positive and finite [m/s], got {max_speed!r}")
+    problems = []
+    t = demo.times
+    for part in ("robot", "human"):
+        spikes = speed_spikes(t, getattr(demo, part).positions, limit)
+        if spikes:
+            runs = ", ".join(
+                f"{_frames(t, s.first, s.last)} up to {s.peak:.3g} m/s" for s in spikes[:8]
+            )
+            more = f" and {len(spikes) - 8} more runs" if len(spikes) > 8 else ""
+            problems.append(
+                f"{_part_label(demo, part)} moves faster than {limit:g} m/s, which people's "
+                f"wrists hardly do, in {runs}{more}"
+            )
+    return _warn(problems, what=_what(demo, source), strict=strict, hint=hint)
+
+
+def check_copies(
+    demo: Any,
+    *,
+    strict: bool = False,
+    hint: str = "was a file copied over another? pass check_plausible=False if this is right",
+    source: str | None = None,
+) -> list[str]:
+    """Check that no two tracks of a demonstration (its parts and bodies) are copies.
+
+    Copies are tracks identical, or identical up to a constant offset (see
+    :func:`~drake_collab.motion.defects.copied_tracks`). Returns the problems found.
+    """
+    tracks, parts = demo_tracks(demo)
+    copies = copied_tracks(tracks)
+    if not copies:
+        return []
+    # Tracks that are all copies of each other are one group, named once.
+    group = {name: name for c in copies for name in (c.a, c.b)}
+
+    def root(name: str) -> str:
+        while group[name] != name:
+            name = group[name]
+        return name
+
+    for c in copies:
+        group[root(c.b)] = root(c.a)
+    groups: dict[str, list[str]] = {}
+    for name in tracks:
+        if name in group:
+            groups.setdefault(root(name), []).append(name)
+    said = []
+    for members in groups.values():
+        if len(members) == 2:
+            said.append(next(c for c in copies if {c.a, c.b} == set(members)).describe())
+        else:
+            said.append(
+                f"{len(members)} tracks are identical up to constant offsets: "
+                + ", ".join(repr(m) for m in members[:8])
+                + (f" and {len(members) - 8} more" if len(members) > 8 else "")
+            )
+    named = {name: part for part, name in parts.items()}
+    involved = sorted({named[n] for n in group if n in named})
+    which = f" (the {' and '.join(involved)} part{'s' if len(involved) > 1 else ''} among them)"
+    problem = "tracks that are copies: " + "; ".join(said) + (which if involved else "")
+    return _warn([problem], what=_what(demo, source), strict=strict, hint=hint)
+
+
+def estimated_statures(
+    bodies: Mapping[str, Any],
+) -> dict[str, tuple[float, str]]:
+    """Each person's height [m] estimated from their arm segments, with how it was estimated.
+
+    Args:
+        bodies: name → Trajectory or (N, 3) positions [m] (NaN rows are occlusions);
+            names as :func:`~drake_collab.motion.segments.segment_key` reads them
+            (``"giver/RUArm"``, ``"763:RFArm"``, ...).
+
+    Returns person → (height, how), for each person with an upper arm, forearm and
+    hand on one side: height = (upper arm + forearm) / :data:`ARM_FRACTION`, the
+    lengths the median distances between consecutive segment origins (the mean of
+    both sides when both are there).
+    """
+    people: dict[str, dict[str, np.ndarray]] = {}
+    for name, value in bodies.items():
+        key = segment_key(name)
+        if key is None:
+            continue
+        positions = getattr(value, "positions", value)
+        people.setdefault(key[0], {}).setdefault(key[1], np.asarray(positions, dtype=float))
+    out = {}
+    for person, segments in people.items():
+        arms = []
+        for side in "LR":
+            names = [f"{side}{s}" for s in ("UArm", "FArm", "Hand")]
+            if any(n not in segments for n in names):
+                continue
+            u, f, h = (segments[n] for n in names)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: never tracked together
+                length = float(
+                    np.nanmedian(np.linalg.norm(f - u, axis=1))
+                    + np.nanmedian(np.linalg.norm(h - f, axis=1))
+                )
+            if np.isfinite(length):
+                arms.append(length)
+        if arms:
+            arm = float(np.mean(arms))
+            out[person] = (
+                arm / ARM_FRACTION,
+                f"estimated from its arms: upper arm + forearm {arm:.3g} m, about "
+                f"{ARM_FRACTION:g} of a person's height",
+            )
+    return out
+
+
+def check_statures(
+    statures: Mapping[str, tuple[float, str]],
+    *,
+    strict: bool = False,
+    hint: str = "pass check_plausible=False if this person really is so tall",
+    source: str | None = None,
+    what: str = "skeleton",
+) -> list[str]:
+    """Check that each skeleton's height [m] is a person's (:data:`PERSON_HEIGHT_RANGE`).
+
+    Args:
+        statures: person → (height [m], how it was measured), e.g. from
+            :func:`estimated_statures`.
+        what: what the persons are called in the message.
+
+    Each problem names the factor that would make the skeleton :data:`TYPICAL_HEIGHT`
+    tall (e.g. a skeleton retargeted at 0.7 of adult size: × 1.43).
+    """
+    lo, hi = PERSON_HEIGHT_RANGE
+    problems = []
+    for person, (height, how) in statures.items():
+        if not (np.isfinite(height) and height > 0.0):
+            continue
+        if not lo <= height <= hi:
+            label = f"{what} {person!r}" if person else what
+            problems.append(
+                f"{label} is {height:.3g} m tall ({how}), outside a person's {lo:g}–{hi:g} m: "
+                f"scaled by {TYPICAL_HEIGHT / height:.3g} it would be {TYPICAL_HEIGHT:g} m"
+            )
+    label = source if source else "recording"
+    return _warn(problems, what=label, strict=strict, hint=hint)
+
+
+def check_recording(
+    demo: Any,
+    *,
+    statures: Mapping[str, tuple[float, str]] | None = None,
+    max_speed: float = MAX_WRIST_SPEED,
+    source: str | None = None,
+) -> list[str]:
+    """The checks of a freshly read recording, each kind one warning; returns all problems.
+
+    Wrist speeds (:func:`check_wrist_speeds`), copied tracks (:func:`check_copies`)
+    and heights (:func:`check_statures`): those in ``statures`` (person → (height
+    [m], how), from a reader that measures them) and, for every other person in the
+    demo's bodies, :func:`estimated_statures`.
+    """
+    problems = check_wrist_speeds(demo, max_speed=max_speed, source=source)
+    problems += check_copies(demo, source=source)
+    heights = dict(estimated_statures(getattr(demo, "bodies", None) or {}))
+    heights.update(statures or {})
+    problems += check_statures(heights, source=_what(demo, source))
+    return problems
+
+
+def despiked_demo(
+    demo: CollaborativeDemo,
+    *,
+    max_speed: float = MAX_WRIST_SPEED,
+    source: str | None = None,
+) -> CollaborativeDemo:
+    """The demo with its wrists' speed spikes repaired, and one warning saying what was done.
+
+    Each wrist's runs of steps faster than ``max_speed`` [m/s] (see
+    :mod:`drake_collab.motion.defects`): a run at the start or end of the take is cut
+    off (the whole demo is trimmed); a run inside is interpolated across in the part
+    and in the bodies of the same person (``"<role>/..."`` with the role from
+    ``metadata["<part>_role"]``), since a failed solve moves the whole skeleton. A
+    single fast step between two good stretches is named and left. What was done is
+    also stored as ``metadata["despiked"]`` (a list of sentences). Raises
+    InvalidInputError when fewer than two frames would be left.
+    """
+    limit = float(max_speed)
+    if not (np.isfinite(limit) and limit > 0.0):
+        raise InvalidInputError(f"max_speed must be positive and finite [m/s], got {max_speed!r}")
+    t = demo.times
+    n = demo.num_frames
+    metadata = dict(demo.metadata or {})
+    first, last = 0, n - 1
+    suspect: dict[str, np.ndarray] = {}
+    notes = []
+    for part in ("robot", "human"):
+        role = metadata.get(f"{part}_role")
+        people = [b for b in demo.bodies if isinstance(role, str) and b.startswith(f"{role}/")]
+        for spike in speed_spikes(t, getattr(demo, part).positions, limit):
+            where = f"{_part_label(demo, part)}, {_frames(t, spike.first, spike.last)}"
+            where += f" up to {spike.peak:.3g} m/s"
+            if spike.kind == "all":
+                raise InvalidInputError(
+                    f"{_what(demo, source)}: {where}: every step is faster than {limit:g} m/s, "
+                    "nothing to keep"
+                )
+            if spike.kind == "start":
+                first = max(first, spike.last + 1)
+                notes.append(f"{where}: cut off (at the start of the take)")
+            elif spike.kind == "end":
+                last = min(last, spike.first - 1)
+                notes.append(f"{where}: cut off (at the end of the take)")
+            elif spike.kind == "inside":
+                for name in [part, *people]:
+                    mask = suspect.setdefault(name, np.zeros(n, dtype=bool))
+                    mask[spike.first : spike.last + 1] = True
+                extra = f" and {len(people)} bodies of {role!r}" if people else ""
+                notes.append(f"{where}: interpolated across in the {part} part{extra}")
+            else:
+                notes.append(
+                    f"{where}: one fast step between two good stretches, left as it is "
+                    "(nothing to interpolate across)"
+                )
+    if not notes:
+        return demo
+    if last - first + 1 < MIN_FRAMES:
+        raise InvalidInputError(
+            f"{_what(demo, source)}: despiking would leave {max(last - first + 1, 0)} frames: "
+            + "; ".join(notes)
+        )
+    parts = {p: getattr(demo, p) for p in ("human", "robot")}
+    bodies = dict(demo.bodies)
+    for name, mask in suspect.items():
+        if name in parts:
+            parts[name] = repaired(parts[name], mask)
+        else:
+            bodies[name] = repaired(bodies[name], mask)
+    metadata["despiked"] = [*list(metadata.get("despiked") or []), *notes]
+    out = dataclasses.replace(
+        demo, human=parts["human"], robot=parts["robot"], bodies=bodies, metadata=metadata
+    )
+    if first > 0 or last < n - 1:
+        out = out.trim(float(t[first]), float(t[last]))
+    warnings.warn(
+        f"{_what(demo, source)}: despiked: " + "; ".join(notes), PlausibilityWarning, stacklevel=2
+    )
+    return out
