@@ -440,7 +440,9 @@ def test_whatever_the_bytes_only_our_errors(tmp_path_factory, data):
     target.write_bytes(blob)
     for reader in readers:
         try:
-            reader(target)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # fuzzed numbers are often implausible
+                reader(target)
         except DrakeCollabError:
             pass
 

@@ -287,3 +287,28 @@ def test_kth_sample_holds_two_upper_bodies_and_a_baton(realdata):
     # The right hands move fastest at about 2.5 m/s (frame to frame).
     steps = np.linalg.norm(np.diff(demo.robot.positions, axis=0), axis=1) * 120.0
     assert steps.max() == pytest.approx(2.5, abs=0.1)
+
+
+def test_no_real_take_warns_of_defects_it_does_not_have(realdata):
+    """Speeds, copies and heights: every real demo loads without a PlausibilityWarning."""
+    from drake_collab.datasets import kth_handover
+    from drake_collab.exceptions import PlausibilityWarning
+    from drake_collab.workspace.plausibility import estimated_statures
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PlausibilityWarning)
+        for name, human, robot in (
+            (CHISEL, "chisel_july10", "gripper_july10"),
+            (GAGA, "763:LHand", "763:RHand"),
+            (VICON, "boite:avant_gauche", "Daphnee:WRIST"),
+            (QUALISYS, "L_HM2", "R_HM2"),
+        ):
+            assert load_demo(realdata / name, human=human, robot=robot).num_frames > 30
+        for role in ("giver", "taker"):
+            demo = kth_handover(realdata / "kth_handover_sample", robot=role)
+    # The heights the arms give: 1.61 m and 1.65 m for the KTH pair, 1.65 m for the skeleton.
+    heights = {p: h for p, (h, _) in estimated_statures(demo.bodies).items()}
+    assert heights == pytest.approx({"giver": 1.61, "taker": 1.65}, abs=0.01)
+    take = read_motive_csv(realdata / GAGA)
+    bones = estimated_statures({name: bone[:, :3] for name, bone in take.bones.items()})
+    assert bones["763"][0] == pytest.approx(1.65, abs=0.01)

@@ -73,7 +73,6 @@ from scipy.spatial.transform import Rotation
 from drake_collab.exceptions import DataFormatError, InvalidInputError, PlausibilityWarning
 from drake_collab.io._common import (
     C_ZM,
-    R_ZM,
     PathLike,
     check_rate,
     checked_demo,
@@ -221,35 +220,30 @@ class BvhTake:
         axis = _up_axis(up)
         n = self.num_frames
         positions: dict[str, np.ndarray] = {}
-        rotations: dict[str, Rotation] = {}
+        rotations: dict[str, np.ndarray] = {}  # (N, 3, 3) world rotation matrices
         column = 0
-        for joint in self.joints:
-            block = self.values[:, column : column + len(joint.channels)]
-            column += len(joint.channels)
-            translation = np.tile(np.asarray(joint.offset, dtype=float), (n, 1))
-            axes, angles = "", []
-            for k, channel in enumerate(joint.channels):
-                if channel.endswith("position"):
-                    translation[:, "XYZ".index(channel[0])] += block[:, k]
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd values are named below
+            for joint in self.joints:
+                block = self.values[:, column : column + len(joint.channels)]
+                column += len(joint.channels)
+                translation = np.tile(np.asarray(joint.offset, dtype=float), (n, 1))
+                local = np.broadcast_to(np.eye(3), (n, 3, 3))
+                for k, channel in enumerate(joint.channels):
+                    if channel.endswith("position"):
+                        translation[:, "XYZ".index(channel[0])] += block[:, k]
+                    else:
+                        # Each rotation about the axes the previous ones turned: R1·R2·R3.
+                        local = local @ _axis_rotation(channel[0], block[:, k])
+                if joint.parent is None:
+                    positions[joint.name] = translation
+                    rotations[joint.name] = np.array(local)
                 else:
-                    axes += channel[0]
-                    angles.append(block[:, k])
-            # Upper-case axes: intrinsic rotations, composed in the order listed.
-            local = (
-                Rotation.from_euler(axes, np.column_stack(angles), degrees=True)
-                if axes
-                else Rotation.identity(n)
-            )
-            if joint.parent is None:
-                positions[joint.name] = translation
-                rotations[joint.name] = local
-            else:
-                parent = rotations[joint.parent]
-                with np.errstate(over="ignore", invalid="ignore"):
-                    positions[joint.name] = positions[joint.parent] + parent.apply(translation)
-                rotations[joint.name] = parent * local
+                    parent = rotations[joint.parent]
+                    positions[joint.name] = positions[joint.parent] + np.einsum(
+                        "nij,nj->ni", parent, translation
+                    )
+                    rotations[joint.name] = parent @ local
         C = C_ZM if axis == 1 else np.eye(3)
-        R_C = R_ZM if axis == 1 else Rotation.identity()
         out = {}
         for joint in self.joints:
             with np.errstate(over="ignore", invalid="ignore"):
@@ -263,11 +257,26 @@ class BvhTake:
                     path=self.path,
                     row=int(self.lines[i]),
                 )
-            out[joint.name] = (p, R_C * rotations[joint.name])
+            out[joint.name] = (p, Rotation.from_matrix(C @ rotations[joint.name]))
         return out
 
 
 # -- reading ------------------------------------------------------------------------------------
+
+
+def _axis_rotation(axis: str, degrees: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by ``degrees`` (N,) about the x, y or z axis."""
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((len(a), 3, 3))
+    i, j = {"X": (1, 2), "Y": (2, 0), "Z": (0, 1)}[axis]  # the plane it turns, right-handed
+    k = 3 - i - j
+    R[:, k, k] = 1.0
+    R[:, i, i] = c
+    R[:, j, j] = c
+    R[:, i, j] = -s
+    R[:, j, i] = s
+    return R
 
 
 def _up_axis(up: str) -> int:
@@ -603,7 +612,14 @@ def read_bvh(path: PathLike) -> BvhTake:
             path=path,
             row=numbers[-1] if numbers else len(lines),
         )
-    values, _ = numeric_table(rows, numbers, columns, path)
+    try:
+        # Python's float on a flat list: several times faster than numpy's string parsing.
+        values = np.array([float(c) for row in rows for c in row]).reshape(len(rows), -1)
+        ok = bool(np.all(np.isfinite(values)))
+    except ValueError:
+        ok = False
+    if not ok:
+        values, _ = numeric_table(rows, numbers, columns, path)  # names the bad cell
     values.setflags(write=False)
     lines_array = np.asarray(numbers)
     lines_array.setflags(write=False)

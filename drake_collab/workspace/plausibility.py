@@ -25,7 +25,7 @@ Real recordings carry other defects, which the readers warn about
 (:func:`check_recording`, a :class:`PlausibilityWarning` for each kind):
 
 * wrists faster than :data:`MAX_WRIST_SPEED` (5 m/s) from one frame to the next
-  (the KTH handovers peak at 2.5 m/s), named with their frames;
+  (the KTH handovers peak at 2.5–2.7 m/s), named with their frames;
   :func:`despiked_demo` cuts such runs off at the start and end of a take and
   interpolates across them inside it (see :mod:`drake_collab.motion.defects`);
 * tracks identical to another's, or identical up to a constant offset (a file
@@ -36,7 +36,7 @@ Real recordings carry other defects, which the readers warn about
   (a BVH skeleton's rest pose); otherwise it is estimated from the arms: upper
   arm + forearm (shoulder to elbow to wrist joint) is :data:`ARM_FRACTION`
   (0.30) of the height — the KTH sample's two people and the Motive 1.25
-  skeleton in ``../shared/realdata`` have 0.48–0.50 m, so 1.59–1.65 m.
+  skeleton in ``../shared/realdata`` have 0.48–0.50 m, so 1.61–1.65 m.
 """
 
 from __future__ import annotations
