@@ -719,3 +719,49 @@ def test_a_pose_trajectory_written_as_a_one_joint_file_reads_back(tmp_path):
     np.testing.assert_allclose(back.positions, wrist.positions, atol=1e-12)
     angle = (back.rotations() * wrist.rotations().inv()).magnitude()
     assert angle.max() < 1e-12
+
+
+@pytest.mark.parametrize(
+    ("name", "key"),
+    [
+        ("taker/RFArm", ("taker", "RFArm")),
+        ("763:RHand", ("763", "RHand")),
+        ("alice/mixamorig:RightForeArm", ("alice", "RFArm")),
+        ("rCollar", ("", "RShoulder")),
+        ("rShldr", ("", "RUArm")),
+        ("LeftUpperArm", ("", "LUArm")),
+        ("RightWrist", ("", "RHand")),
+        ("rhumerus", ("", "RUArm")),
+        ("Hips", ("", "hip")),
+        ("RightHandIndex1", None),
+        ("RightUpLeg", None),
+        ("baton", None),
+    ],
+)
+def test_segment_aliases_know_bvh_names(name, key):
+    from drake_collab.motion.segments import segment_key
+
+    assert segment_key(name) == key
+
+
+def test_the_trunk_comes_from_the_skeleton_where_names_do_not_say_it(tmp_path):
+    """Xsens MVN's spine, Pelvis–L5–L3–T12–T8: the arms branch at T8 (chest), L3 is the ab."""
+    chain = ["Pelvis", "L5", "L3", "T12", "T8"]
+    joints = [BvhJoint("Pelvis", None, (0.0, 0.0, 0.0), ROOT6)]
+    joints += [BvhJoint(b, a, (0.0, 8.0, 0.0), ZXY) for a, b in zip(chain, chain[1:], strict=False)]
+    joints += [
+        BvhJoint("Neck", "T8", (0.0, 15.0, 0.0), ZXY),
+        BvhJoint("Head", "Neck", (0.0, 10.0, 0.0), ZXY),
+    ]
+    for side, sign in (("Right", -1.0), ("Left", 1.0)):
+        parent = "T8"
+        for limb, offset in (("Shoulder", 5), ("UpperArm", 13), ("ForeArm", 27), ("Hand", 25)):
+            joints.append(BvhJoint(side + limb, parent, (sign * offset, 0.0, 0.0), ZXY))
+            parent = side + limb
+    robot = write(tmp_path / "xsens.bvh", joints, motion(joints, n=3))
+    demo = load_demo_bvh(
+        robot, write(tmp_path / "b.bvh", n=3), length_unit="cm", check_plausible=False
+    )
+    segments = demo.metadata["segments"]["xsens"]
+    assert (segments["hip"], segments["ab"], segments["chest"]) == ("Pelvis", "L3", "T8")
+    assert segments["RUArm"] == "RightUpperArm" and segments["RHand"] == "RightHand"

@@ -940,7 +940,8 @@ def load_demo_bvh(
             )
     except InvalidInputError as e:
         raise DataFormatError(str(e), path=source) from None
-    units = " and ".join(sorted({_unit_label(s) for s in scales}))
+    # BVH files say nothing: the unit is the caller's (or the inference's).
+    units = " and ".join(sorted({_unit_label(s) for s in scales})) + " (length_unit)"
     return checked_demo(
         demo,
         path=source,

@@ -429,7 +429,7 @@ def check_statures(
     statures: Mapping[str, tuple[float, str]],
     *,
     strict: bool = False,
-    hint: str = "pass check_plausible=False if this person really is so tall",
+    hint: str = "wrong units? pass check_plausible=False if the skeleton really is this size",
     source: str | None = None,
     what: str = "skeleton",
 ) -> list[str]:
