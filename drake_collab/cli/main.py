@@ -17,6 +17,7 @@ from drake_collab._version import __version__
 from drake_collab.exceptions import DrakeCollabError
 
 if TYPE_CHECKING:
+    from drake_collab.motion.demo import CollaborativeDemo
     from drake_collab.schema.robot_source import RobotSource
     from drake_collab.schema.scenario import Scenario
     from drake_collab.workspace.model import HumanWorkspaceModel
@@ -100,32 +101,10 @@ def _robot_source(
                        packages=dict(base.packages))  # fmt: skip
 
 
-def _cmd_optimize(args: argparse.Namespace) -> int:
-    from drake_collab._files import checked_output
-    from drake_collab.cli.quickstart import write_joint_outputs
-    from drake_collab.io import load_demo
+def _scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """--config with --restarts, --seed, --method, --robot, ... on top: the problem, checked."""
     from drake_collab.schema.scenario import Scenario, load_scenario
-    from drake_collab.search.optimizer import optimize_placement
 
-    out = Path(args.out)
-    # Every setting and the output path are checked before the search starts.
-    if out.suffix != ".npz":
-        raise DrakeCollabError(f"--out {out}: a result is written as .npz")
-    _refuse_input_overwrite(out, args.demo, args.partner_demo, args.workspace, args.config)
-    if out.exists() and not args.overwrite:
-        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
-    checked_output(out, overwrite=args.overwrite)
-    for side in (out.stem + "_joints.csv", out.stem + "_joints_retimed.csv"):
-        if out.with_name(side).exists() and not args.overwrite:
-            raise DrakeCollabError(
-                f"{out.with_name(side)} exists (written beside --out); pass --overwrite or "
-                "choose another --out"
-            )
-    if args.human is not None and args.human == args.robot_body:
-        raise DrakeCollabError(
-            f"--human and --robot-body both name '{args.human}': the two parts of a "
-            "demonstration are two different bodies"
-        )
     scenario = load_scenario(args.config) if args.config else Scenario()
     overrides: dict[str, object] = {}
     if args.restarts is not None:
@@ -139,7 +118,13 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     if args.no_plausibility_check:
         overrides["check_plausible"] = False
     scenario = scenario.with_overrides(**overrides).canonical()
-    auto = args.robot_body == "auto"
+    return scenario
+
+
+def _demo_from_args(args: argparse.Namespace, *, auto: bool) -> CollaborativeDemo:
+    """--demo (and --partner-demo for BVH) with the bodies named, checked and read."""
+    from drake_collab.io import load_demo
+
     bvh = Path(args.demo).suffix.lower() == ".bvh"
     if bvh and args.partner_demo is None:
         raise DrakeCollabError(
@@ -162,11 +147,40 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
             length_unit = float(length_unit)
         except ValueError:
             pass  # a unit's name
-    demo = load_demo(Path(args.demo), human=args.human,
+    return load_demo(Path(args.demo), human=args.human,
                      robot=args.partner if auto else args.robot_body,
                      partner_file=args.partner_demo, length_unit=length_unit,
                      despike=args.despike,
                      check_plausible=not args.no_plausibility_check)  # fmt: skip
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from drake_collab._files import checked_output
+    from drake_collab.cli.quickstart import write_joint_outputs
+    from drake_collab.search.optimizer import optimize_placement
+
+    out = Path(args.out)
+    # Every setting and the output path are checked before the search starts.
+    if out.suffix != ".npz":
+        raise DrakeCollabError(f"--out {out}: a result is written as .npz")
+    _refuse_input_overwrite(out, args.demo, args.partner_demo, args.workspace, args.config)
+    if out.exists() and not args.overwrite:
+        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
+    checked_output(out, overwrite=args.overwrite)
+    for side in (out.stem + "_joints.csv", out.stem + "_joints_retimed.csv"):
+        if out.with_name(side).exists() and not args.overwrite:
+            raise DrakeCollabError(
+                f"{out.with_name(side)} exists (written beside --out); pass --overwrite or "
+                "choose another --out"
+            )
+    if args.human is not None and args.human == args.robot_body:
+        raise DrakeCollabError(
+            f"--human and --robot-body both name '{args.human}': the two parts of a "
+            "demonstration are two different bodies"
+        )
+    scenario = _scenario_from_args(args)
+    auto = args.robot_body == "auto"
+    demo = _demo_from_args(args, auto=auto)
     model = _load_workspace(Path(args.workspace), scenario.seed)
     if auto:
         from drake_collab.search.roles import optimize_roles

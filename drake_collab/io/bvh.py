@@ -353,7 +353,7 @@ class _Open:
     index: int = -1
 
 
-def _hierarchy(tokens: _Tokens) -> tuple[list[BvhJoint], int]:
+def _hierarchy(tokens: _Tokens) -> tuple[list[BvhJoint], int]:  # noqa: C901 (one branch per keyword)
     """The joints (depth first) and the index of the line after ``MOTION``."""
     first = tokens.next("HIERARCHY")
     if first.upper() != "HIERARCHY":
