@@ -110,9 +110,14 @@ class MultiTakeResult:
 
         Each file is a complete :class:`~drake_collab.PlacementResult` (it
         loads alone); its metadata ties it to the others. The folder is
-        written beside ``path`` and moved into place whole.
+        written beside ``path`` and moved into place whole. With ``overwrite``
+        an existing folder is replaced only if it holds nothing but take files:
+        anything else in it (a user's notes) is refused by name, never deleted.
         """
-        with atomic_directory(path, overwrite=overwrite) as tmp:
+        owned = lambda name: _TAKE_FILE.match(name) is not None  # noqa: E731
+        with atomic_directory(
+            path, overwrite=overwrite, owned=owned, what="MultiTakeResult.save"
+        ) as tmp:
             for i, take in enumerate(self.takes):
                 take.save(tmp / f"take_{i:03d}.npz")
         return Path(path)
