@@ -25,6 +25,7 @@ __all__ = [
     "PlausibilityWarning",
     "NonFiniteCostError",
     "WorkerError",
+    "DrakeFailureError",
 ]
 
 
@@ -82,6 +83,14 @@ class NonFiniteCostError(DrakeCollabError, FloatingPointError):
 
 class WorkerError(DrakeCollabError, RuntimeError):
     """A worker process failed or died (killed by the OS, a crash in native code)."""
+
+
+class DrakeFailureError(DrakeCollabError, RuntimeError):
+    """Drake stopped on one of its C++ checks (it reaches Python as ``SystemExit``).
+
+    The message names the operation and Drake's failed condition; the values
+    Drake was given are invalid (``drake_collab._drake_guard.drake_failures``).
+    """
 
 
 class PlausibilityWarning(UserWarning):

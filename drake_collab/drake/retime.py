@@ -58,6 +58,7 @@ from scipy.linalg import cholesky_banded
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
+from drake_collab._drake_guard import drake_failures
 from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
 from drake_collab.motion.trajectory import Trajectory
@@ -95,6 +96,14 @@ DEFAULT_ACCELERATION_LIMITS: dict[str, tuple[float, ...]] = {
     "lwr4": _IIWA14_ACCELERATIONS,
 }
 
+# The smallest velocity [rad/s] or acceleration [rad/s²] limit accepted: below it the
+# retimed motion lasts days, and Drake's Toppra aborts the process (SystemExit) on the
+# time grid it makes (measured: 1e-9 rad/s on a 2 s path).
+MIN_LIMIT = 1e-3
+# The largest slowdown (retimed duration / demonstrated duration) a retiming may have:
+# an arm 100 times slower than the person it replaces is no replacement, and checking
+# the motion at CHECK_RATE takes ~30 µs a sample (a slowdown of 900 on a 2 s path: 58 s).
+MAX_SLOWDOWN = 100.0
 # Sampling rate [Hz] at which a retimed trajectory is checked against the limits.
 CHECK_RATE = 1000.0
 # Relative excess over a limit that the sampled check accepts.
@@ -163,6 +172,13 @@ def _positive_limits(value: npt.ArrayLike, n: int, name: str, unit: str) -> np.n
         raise InvalidInputError(
             f"{name}: joint {bad[0]} has {limits[bad[0]]!r}; every limit must be positive "
             f"and finite [{unit}]"
+        )
+    tiny = np.flatnonzero(limits < MIN_LIMIT)
+    if len(tiny):
+        raise InvalidInputError(
+            f"{name}: joint {tiny[0]} has {float(limits[tiny[0]]):g} [{unit}], below "
+            f"{MIN_LIMIT:g}: no arm is that slow (a limit in the wrong unit?), and Toppra's "
+            "timing would degenerate"
         )
     return limits
 
@@ -872,6 +888,7 @@ def _human_on_new_clock(
     return Trajectory(t_new, placed.positions, placed.quaternions)
 
 
+@drake_failures("retiming the joint path (Drake's Toppra)")
 def retime(
     path: DrakeTrajectory,
     *,
@@ -912,8 +929,10 @@ def retime(
         max_refinements: re-solves with tightened limits at most.
 
     Raises:
-        InvalidInputError: bad shapes or limits, a path not on the
-            demonstration's clock, or Toppra failing.
+        InvalidInputError: bad shapes or limits (limits must be at least
+            :data:`MIN_LIMIT`), a path not on the demonstration's clock, a
+            slowdown above :data:`MAX_SLOWDOWN`, or Toppra failing.
+        DrakeFailureError: Drake stopped on one of its own checks (named).
     """
     demo_times = _frame_times(demo_times, name="demo_times")
     n = int(path.rows()) if isinstance(path, DrakeTrajectory) else -1
@@ -956,6 +975,15 @@ def retime(
         if time_map is None:
             raise InvalidInputError(
                 "Toppra found no timing of the path inside the limits (see Drake's log above)"
+            )
+        slowdown = (time_map.end_time() - time_map.start_time()) / (t1 - t0)
+        if not slowdown <= MAX_SLOWDOWN:
+            raise InvalidInputError(
+                f"the limits stretch the {t1 - t0:.3g} s demonstration to "
+                f"{time_map.end_time() - time_map.start_time():.4g} s (slowdown {slowdown:.4g}, "
+                f"more than {MAX_SLOWDOWN:g}): are velocity_limits {velocity_limits.tolist()} "
+                f"[rad/s] and acceleration_limits {acceleration_limits.tolist()} [rad/s²] in "
+                "those units?"
             )
         q_new = PathParameterizedTrajectory(path, time_map)
         t_check = _uniform_times(time_map.start_time(), time_map.end_time(), check_rate)

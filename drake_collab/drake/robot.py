@@ -35,6 +35,8 @@ from pydrake.multibody.tree import Frame, FrameIndex, Joint, ModelInstanceIndex,
 from pydrake.planning import RobotDiagram, RobotDiagramBuilder
 from pydrake.systems.framework import Context, Diagram
 
+from drake_collab._drake_guard import check_includes
+
 # models_path and register_package live in _packages (the cell module uses them without
 # importing this one) and are re-exported from here.
 from drake_collab._packages import models_path, register_package, register_packages
@@ -69,6 +71,8 @@ def _build_robot(source: RobotSource, *, cell: Cell | None = None) -> "Robot":
     plant = builder.plant()
     parser = builder.parser()
     register_packages(parser.package_map(), source.packages)
+    # An include cycle would crash Drake's parser: refused here first.
+    check_includes(url, source.packages, kind="robot model", error=RobotModelError)
     instance = _add_model(parser, url, base_frame=source.base_frame)
     if shipped is not None:
         _set_shipped_defaults(plant, instance, shipped)
@@ -608,6 +612,7 @@ def add_robot_model(
     """
     parser = Parser(plant)
     register_packages(parser.package_map(), packages)
+    check_includes(url, packages, kind="robot model", error=RobotModelError)
     return _add_model(parser, url, base_frame=base_frame)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io as _io
 import os
+import stat
 import struct
 import warnings
 import zipfile
@@ -89,6 +90,7 @@ def parse_float(cell: str, *, path: PathLike, line: int, column: str) -> float:
 def read_csv_rows(path: PathLike) -> list[tuple[int, list[str]]]:
     """(1-based line number, stripped cells) for every non-blank line of a CSV text file."""
     path = Path(path)
+    check_regular_file(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)
@@ -378,8 +380,23 @@ def check_different_bodies(human: str, robot: str, *, what: str) -> None:
 # -- files ------------------------------------------------------------------------------------
 
 
+def check_regular_file(path: PathLike) -> None:
+    """Refuse, by name, a path that is not a regular file (a FIFO would block the reader).
+
+    A missing path and a folder are left to the reader (which names them).
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = "a named pipe (FIFO)" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise DataFormatError(f"is {kind}, not a regular file; give the file itself", path=path)
+
+
 def sniff_first_line(path: PathLike) -> str:
     """The first line of a text file (BOM removed; undecodable bytes replaced)."""
+    check_regular_file(path)
     try:
         with open(path, encoding="utf-8-sig", errors="replace") as f:
             return f.readline(4096)
@@ -402,6 +419,7 @@ def load_npz(path: PathLike) -> dict[str, np.ndarray]:
     path = Path(path)
     if path.is_dir():
         raise DataFormatError("is a folder, not an NPZ file", path=path)
+    check_regular_file(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     if path.stat().st_size == 0:

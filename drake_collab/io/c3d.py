@@ -37,6 +37,7 @@ from drake_collab.io._common import (
     PathLike,
     check_max_gap,
     check_rate,
+    check_regular_file,
     default_on_long_gap,
     filled_tracks,
     name_list,
@@ -369,6 +370,7 @@ def load_c3d(
         raise FileNotFoundError(f"no such C3D file: {path}")
     if path.is_dir():
         raise DataFormatError("is a folder, not a C3D file", path=path)
+    check_regular_file(path)
     max_gap = check_max_gap(max_gap)
     names = wanted_names(markers)
     policy = default_on_long_gap(on_long_gap, names)

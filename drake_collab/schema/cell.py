@@ -52,6 +52,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.planning import RobotDiagramBuilder
 
+from drake_collab._drake_guard import check_includes
 from drake_collab._packages import register_packages
 from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError
 
@@ -707,6 +708,7 @@ def _read_collision_geometry(
 ) -> list[_Piece]:
     if not path.is_file():
         raise InvalidInputError(f"{kind} file not found: {path}")
+    check_includes(path, packages, kind=kind)  # (a cycle would crash Drake's parser)
     builder = RobotDiagramBuilder(time_step=0.0)
     parser = builder.parser()
     register_packages(parser.package_map(), packages)

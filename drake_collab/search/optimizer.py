@@ -54,6 +54,7 @@ from drake_collab.schema.weights import CostWeights
 from drake_collab.search.callback import PlacementCallback
 from drake_collab.search.descent import Stopped, descend, finite_difference_gradient
 from drake_collab.search.lbfgs import descend_lbfgsb
+from drake_collab.search.workers import dying_with_parent
 from drake_collab.workspace import plausibility as plausibility
 from drake_collab.workspace.density import WorkspaceDensity
 
@@ -307,7 +308,7 @@ def _restarts_in_processes(
     with ProcessPoolExecutor(
         max_workers=workers,
         mp_context=context,
-        initializer=_start_worker,
+        initializer=dying_with_parent(_start_worker),
         initargs=(evaluator, bounds, descent, max_iterations),
     ) as pool:
         futures = {pool.submit(_run_restart, theta): i for i, theta in enumerate(starts)}

@@ -1323,10 +1323,17 @@ def _worker_name() -> str:
 
 @contextlib.contextmanager
 def _placing() -> Iterator[list[warnings.WarningMessage]]:
-    """BLAS at one thread (the batched solver's systems are 7×7), every warning recorded."""
+    """BLAS at one thread (the batched solver's systems are 7×7), every warning recorded.
+
+    Drake's C++ assertion failures (``SystemExit``, which would kill the Dask
+    worker) become a job error naming the cause.
+    """
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
+    from drake_collab._drake_guard import drake_failures
+
+    with threadpool_limits(limits=1), drake_failures("placing the job"), \
+            warnings.catch_warnings(record=True) as caught:  # fmt: skip
         warnings.simplefilter("always")
         yield caught
 
