@@ -19,20 +19,26 @@ from drake_collab.exceptions import DrakeCollabError
 if TYPE_CHECKING:
     from drake_collab.schema.robot_source import RobotSource
     from drake_collab.schema.scenario import Scenario
+    from drake_collab.search.roles import RoleResult
     from drake_collab.workspace.model import HumanWorkspaceModel
 
 __all__ = ["main"]
 
 
-def _refuse_input_overwrite(out: Path, *inputs: str | os.PathLike[str] | None) -> None:
-    for given in inputs:
-        if given is not None and Path(given).exists() and out.exists() and out.samefile(given):
-            raise DrakeCollabError(f"--out {out} is one of the inputs; choose another path")
+_OVERWRITE_HINT = "pass --overwrite to replace it, or choose another --out"
+
+
+def _local_file(name_or_path: str | None) -> str | None:
+    """``name_or_path`` if it names a local file (a robot model, say), else None."""
+    if name_or_path is None or "://" in name_or_path or not Path(name_or_path).is_file():
+        return None
+    return name_or_path
 
 
 def _cmd_ik(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from drake_collab._files import OutputSet
     from drake_collab.cli.quickstart import write_joint_csv
     from drake_collab.drake.ik import solve_trajectory_ik
     from drake_collab.drake.robot import load_robot
@@ -40,22 +46,24 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     from drake_collab.schema.solvers import IkConfig
 
     out = Path(args.out)
-    _refuse_input_overwrite(out, args.poses)
-    if out.exists() and not args.overwrite:
-        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
-    trajectory = load_trajectory_csv(args.poses)
-    robot = load_robot(args.robot, end_effector=args.end_effector)
-    config = IkConfig(mode=args.mode, position_only=args.position_only)
-    result = solve_trajectory_ik(robot, trajectory.positions, trajectory.quaternions, config=config)
-    write_joint_csv(
-        out,
-        trajectory.times,
-        robot.joint_names,
-        result.q,
-        result.success,
-        result.position_error,
-        result.orientation_error,
-    )
+    inputs = [args.poses, _local_file(args.robot)]
+    outputs = OutputSet([out], overwrite=args.overwrite, inputs=inputs, hint=_OVERWRITE_HINT)
+    with outputs:
+        trajectory = load_trajectory_csv(args.poses)
+        robot = load_robot(args.robot, end_effector=args.end_effector)
+        config = IkConfig(mode=args.mode, position_only=args.position_only)
+        result = solve_trajectory_ik(
+            robot, trajectory.positions, trajectory.quaternions, config=config
+        )
+        write_joint_csv(
+            outputs.staged(out),
+            trajectory.times,
+            robot.joint_names,
+            result.q,
+            result.success,
+            result.position_error,
+            result.orientation_error,
+        )
     print(
         f"{robot.name}: {int(result.success.sum())}/{result.num_frames} frames reached, "
         f"max position error {1e3 * result.position_error.max():.3f} mm, "
@@ -100,27 +108,40 @@ def _robot_source(
                        packages=dict(base.packages))  # fmt: skip
 
 
+def _acceleration_limits(text: str | None) -> list[float] | None:
+    """--acceleration-limits: one value [rad/s²] for every joint, or one per joint."""
+    if text is None:
+        return None
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise DrakeCollabError(
+            f"--acceleration-limits {text!r}: expected numbers [rad/s²], one for every joint "
+            "or one per joint, separated by commas"
+        ) from None
+
+
 def _cmd_optimize(args: argparse.Namespace) -> int:
-    from drake_collab._files import checked_output
+    from drake_collab._files import OutputSet
     from drake_collab.cli.quickstart import write_joint_outputs
+    from drake_collab.drake.retime import acceleration_limits_for
+    from drake_collab.drake.robot import load_robot
+    from drake_collab.exceptions import RobotModelError
     from drake_collab.io import load_demo
     from drake_collab.schema.scenario import Scenario, load_scenario
     from drake_collab.search.optimizer import optimize_placement
 
     out = Path(args.out)
-    # Every setting and the output path are checked before the search starts.
+    # Every setting and every output path are checked before the search starts.
     if out.suffix != ".npz":
         raise DrakeCollabError(f"--out {out}: a result is written as .npz")
-    _refuse_input_overwrite(out, args.demo, args.workspace, args.config)
-    if out.exists() and not args.overwrite:
-        raise DrakeCollabError(f"--out {out} exists; pass --overwrite or choose another path")
-    checked_output(out, overwrite=args.overwrite)
-    for side in (out.stem + "_joints.csv", out.stem + "_joints_retimed.csv"):
-        if out.with_name(side).exists() and not args.overwrite:
-            raise DrakeCollabError(
-                f"{out.with_name(side)} exists (written beside --out); pass --overwrite or "
-                "choose another --out"
-            )
+    joints = out.with_name(out.stem + "_joints.csv")
+    retimed = out.with_name(out.stem + "_joints_retimed.csv")
+    workspace_out = out.with_name(out.stem + "_workspace.json")
+    workspace_in = Path(args.workspace)
+    # A model read from where this run would write it is that model already.
+    same = workspace_in.exists() and workspace_out.exists() and workspace_out.samefile(workspace_in)
+    write_model = not (workspace_in.suffix.lower() == ".json" and same)
     if args.human is not None and args.human == args.robot_body:
         raise DrakeCollabError(
             f"--human and --robot-body both name '{args.human}': the two parts of a "
@@ -137,36 +158,81 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     if args.robot is not None or args.end_effector is not None:
         overrides["robot"] = _robot_source(args.robot, args.end_effector, scenario)
     scenario = scenario.with_overrides(**overrides).canonical()
+    robot_file = None if scenario.robot is None else _local_file(scenario.robot.url)
+    outputs = OutputSet(
+        [out, joints, retimed, *([workspace_out] if write_model else [])],
+        overwrite=args.overwrite,
+        inputs=[args.demo, args.workspace, args.config, robot_file],
+        hint=_OVERWRITE_HINT,
+    )
     auto = args.robot_body == "auto"
     if auto and args.human is not None and args.partner is None and not _is_plain_demo(args.demo):
         raise DrakeCollabError(
             "--robot-body auto needs both partners of a motion-capture take: --human A --partner B"
         )
-    demo = load_demo(Path(args.demo), human=args.human,
-                     robot=args.partner if auto else args.robot_body)  # fmt: skip
-    model = _load_workspace(Path(args.workspace), scenario.seed)
-    options = dict(scenario=scenario, progress=not args.quiet,
-                   check_plausible=not args.no_plausibility_check)  # fmt: skip
-    if auto:
-        from drake_collab.search.roles import optimize_roles
+    with outputs:
+        robot = load_robot(scenario.robot) if scenario.robot is not None else None
+        acceleration = _acceleration_limits(args.acceleration_limits)
+        if robot is not None and acceleration is not None and len(acceleration) == 1:
+            acceleration = acceleration * robot.num_joints
+        if robot is not None:
+            try:
+                acceleration_limits_for(robot, acceleration)
+            except RobotModelError as err:
+                hint = "--acceleration-limits A for every joint, or A1,...,An [rad/s²]"
+                _note(args, f"{retimed} will not be written: {_one_line(err)} (CLI: {hint})")
+        demo = load_demo(Path(args.demo), human=args.human,
+                         robot=args.partner if auto else args.robot_body)  # fmt: skip
+        model = _load_workspace(workspace_in, scenario.seed)
+        options = dict(scenario=scenario, progress=not args.quiet,
+                       check_plausible=not args.no_plausibility_check)  # fmt: skip
+        if auto:
+            from drake_collab.search.roles import optimize_roles
 
-        best, other = optimize_roles(demo, model, **options)  # type: ignore[arg-type]
-        result = best.result
-        print(
-            f"roles: the robot replaces the {best.robot_part} ({best.role}): cost "
-            f"{best.result.cost.total:.6g}, {best.requirements}/3 requirements met; as the "
-            f"{other.robot_part}: cost {other.result.cost.total:.6g}, {other.requirements}/3 "
-            f"(difference {other.result.cost.total - best.result.cost.total:+.4g})"
-        )
-    else:
-        result = optimize_placement(demo, model, **options)  # type: ignore[call-overload]
-    result.save(out, overwrite=True)
-    written, timing = write_joint_outputs(result, out.with_name(out.stem + "_joints"),
-                                          overwrite=args.overwrite)  # fmt: skip
+            best, other = optimize_roles(demo, model, robot, **options)
+            result = best.result
+            print(
+                f"roles: the robot replaces {_replaced(best)}: cost "
+                f"{best.result.cost.total:.6g}, {best.requirements}/3 requirements met; "
+                f"replacing {_replaced(other)}: cost {other.result.cost.total:.6g}, "
+                f"{other.requirements}/3 (difference "
+                f"{other.result.cost.total - best.result.cost.total:+.4g})"
+            )
+        else:
+            result = optimize_placement(demo, model, robot, **options)  # type: ignore[call-overload]
+        result.save(outputs.staged(out), overwrite=True)
+        if write_model:
+            model.save(outputs.staged(workspace_out), overwrite=True)
+        _, timing = write_joint_outputs(
+            result, outputs.staged(joints).with_suffix(""), robot=robot,
+            acceleration_limits=acceleration,
+        )  # fmt: skip
+        written = [p for p in outputs.targets if outputs.staged(p).exists()]
     print(result.summary())
     print(timing)
-    print(f"-> {out}, " + ", ".join(str(p) for p in written))
+    if not any(p.name == retimed.name for p in written):
+        removed = "; the one of an earlier run was removed" if outputs.removed else ""
+        _note(args, f"{retimed} was not written (see 'retiming' above){removed}")
+    print("-> " + ", ".join(str(p) for p in written))
     return 0
+
+
+def _replaced(role: RoleResult) -> str:
+    """Whom the robot replaces in a role assignment: the body's name when the file has one."""
+    meta = role.result.placed_demo.metadata or {}
+    body = meta.get("robot_body") or meta.get("robot_marker")
+    labelled = role.robot_part not in ("", role.role)  # the demo says the part's role
+    if body:
+        who = f"'{body}'" + (f", the {role.robot_part}" if labelled else "")
+    elif labelled:
+        who = f"the {role.robot_part}"
+    else:
+        who = "the demo's " + ("robot" if role.role == "recorded" else "human") + " part"
+    return f"{who} ({'as recorded' if role.role == 'recorded' else 'roles swapped'})"
+
+
+def _note(args: argparse.Namespace, text: str) -> None:
+    print(f"drake-collab {args.command}: note: {text}", file=sys.stderr)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -247,8 +313,24 @@ def build_parser() -> argparse.ArgumentParser:
     opt.add_argument("--seed", type=int, default=None, help="seed of the restarts (default 0)")
     opt.add_argument("--method", choices=("default", "paper"), default=None)
     opt.add_argument("--config", default=None, help="scenario YAML (weights, bounds, IK, ...)")
-    opt.add_argument("--out", required=True, help="result .npz to write")
-    opt.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    opt.add_argument(
+        "--out",
+        required=True,
+        help="result .npz to write; beside it OUT_joints.csv, OUT_joints_retimed.csv and "
+        "OUT_workspace.json (what `report` reads), all written together at the end",
+    )
+    opt.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace existing outputs (--out and the files written beside it)",
+    )
+    opt.add_argument(
+        "--acceleration-limits",
+        default=None,
+        metavar="A[,A,...]",
+        help="joint acceleration limits for the retimed trajectory [rad/s²]: one for every "
+        "joint or one per joint (default: the robot model's; needed for a model without them)",
+    )
     opt.add_argument("--quiet", action="store_true", help="no progress bar")
     opt.add_argument(
         "--no-plausibility-check",
@@ -296,16 +378,27 @@ def _one_line(err: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; bad input exits 2 with one line on stderr, never a traceback."""
+    """Run the command line; bad input exits 2 with one line on stderr, never a traceback.
+
+    SIGTERM stops the restart workers and unwinds like Ctrl-C (exit 143); a
+    failed C++ check in Drake is an error naming it (exit 2), not an abort.
+    """
+    from drake_collab._drake_guard import drake_failures
+    from drake_collab.search.workers import Terminated, stop_on_sigterm
+
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        with stop_on_sigterm(), drake_failures():
+            return int(args.func(args))
     except (DrakeCollabError, OSError) as err:
         print(f"drake-collab {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"drake-collab {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"drake-collab {args.command}: terminated (SIGTERM)", file=sys.stderr)
+        return Terminated.exit_status
     except Exception as err:  # noqa: BLE001 - a bug of ours: one line, the trace on request
         if os.environ.get("DRAKE_COLLAB_DEBUG"):
             raise

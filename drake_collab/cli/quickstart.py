@@ -94,12 +94,15 @@ def write_joint_outputs(
     *,
     robot: Robot | None = None,
     overwrite: bool = True,
+    acceleration_limits: npt.ArrayLike | None = None,
 ) -> tuple[list[Path], str]:
     """``<stem>.csv`` (the joints at the demonstrated timing) and ``<stem>_retimed.csv``.
 
     The retimed trajectory is Drake's Toppra on a smooth path through the IK
-    answers (:meth:`PlacementResult.retime`). Returns the files written and one
-    line on the timing (or on why there is no retimed file).
+    answers (:meth:`PlacementResult.retime`, with ``acceleration_limits``
+    [rad/s²], one value for every joint or one per joint; default: the
+    robot's). Returns the files written and one line on the timing (or on why
+    there is no retimed file).
     """
     stem = Path(stem)
     written = [
@@ -114,10 +117,14 @@ def write_joint_outputs(
             overwrite=overwrite,
         )  # fmt: skip
     ]
+    if acceleration_limits is not None:
+        limits = np.asarray(acceleration_limits, dtype=float)
+        acceleration_limits = np.broadcast_to(limits, (len(result.joint_names),)) \
+            if limits.size == 1 else limits  # fmt: skip
     try:
-        retiming = result.retime(robot=robot)
+        retiming = result.retime(robot=robot, acceleration_limits=acceleration_limits)
     except DrakeCollabError as err:
-        return written, f"  retiming: none ({err})"
+        return written, f"  retiming: none, {stem.name}_retimed.csv not written ({err})"
     written.append(write_retimed_csv(stem.with_name(stem.name + "_retimed.csv"), retiming,
                                      result.joint_names, overwrite=overwrite))  # fmt: skip
     return written, (

@@ -12,9 +12,14 @@
 * ``index.html``     — all of the above with the result's summary,
 * ``report.json``    — what was written, what was skipped and why, timings [s].
 
-Inputs are never overwritten; files a previous report wrote into the folder
-(listed in its ``report.json``) are replaced, or removed when this run does
-not produce them, so that the index never shows a stale figure.
+Inputs are never overwritten. Only our own files are replaced: those a
+previous report listed in the folder's ``report.json`` (its manifest) are
+replaced, or removed when this run does not produce them, so that the index
+never shows a stale figure; a file of one of these names that no manifest
+lists (a user's own ``index.html``) stops the report before any work, by name.
+Other files in the folder are left alone. The files are written into a
+staging folder inside the report folder and moved into place together
+(:class:`drake_collab._files.OutputSet`).
 """
 
 from __future__ import annotations
@@ -25,14 +30,13 @@ import importlib
 import io
 import json
 import os
-import shutil
-import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from drake_collab._files import OutputSet
 from drake_collab._version import __version__
 from drake_collab.exceptions import DrakeCollabError, InvalidInputError
 
@@ -86,10 +90,13 @@ def _load_workspace(
     from drake_collab.workspace.model import HumanWorkspaceModel
 
     if workspace is None:
-        beside = result_path.parent / "workspace_model.json"
-        if not beside.is_file():
+        # `drake-collab optimize --out r.npz` writes r_workspace.json, `make demo` the other.
+        candidates = [result_path.with_name(result_path.stem + "_workspace.json"),
+                      result_path.parent / "workspace_model.json"]  # fmt: skip
+        found = [p for p in candidates if p.is_file()]
+        if not found:
             return None, None, None, []
-        path = beside
+        path = found[0]
     else:
         path = Path(workspace)
         if not path.is_file():
@@ -120,20 +127,6 @@ def _previous_outputs(out_dir: Path) -> list[str]:
     if not isinstance(doc, dict) or doc.get("format") != _MANIFEST_FORMAT:
         return []
     return [name for name in doc.get("files", []) if name in REPORT_FILES]
-
-
-def _check_outputs_are_not_inputs(
-    out_dir: Path, inputs: Iterable[str | os.PathLike[str] | None]
-) -> None:
-    for name in REPORT_FILES:
-        target = out_dir / name
-        for given in inputs:
-            if given is not None and target.exists() and Path(given).exists() \
-                    and target.samefile(given):  # fmt: skip
-                raise InvalidInputError(
-                    f"{given}: an input of the report would be overwritten by {name}; "
-                    "choose another output folder"
-                )
 
 
 def write_report(
@@ -193,31 +186,32 @@ def write_report(
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InvalidInputError(f"{out_dir}: the report folder is a file")
-    _check_outputs_are_not_inputs(out_dir, [result_path, *workspace_inputs])
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stale = set(_previous_outputs(out_dir))
+    if out_dir.is_dir():
+        ours = [out_dir / name for name in _previous_outputs(out_dir)]
+    else:
+        ours = []
+    # Checked before any work: no input is overwritten, no file we did not write is
+    # replaced. Written into a staging folder and moved into place at the end: a
+    # report that fails half-way leaves out_dir as it was; earlier figures of ours
+    # that this run does not produce are removed (they would be stale).
+    outputs = OutputSet(
+        [out_dir / name for name in REPORT_FILES],
+        overwrite=ours,
+        inputs=[result_path, *workspace_inputs],
+        label="report",
+        hint=f"no {MANIFEST} of a report there lists it, so it is not ours to replace; "
+        "move it away or choose another report folder",
+    )
     written: list[str] = []
-    # Everything is written into a staging folder beside out_dir and moved into
-    # place only once complete: a report that fails half-way leaves out_dir as
-    # it was (and any file of the user's in it is never touched).
-    stage = Path(tempfile.mkdtemp(prefix=".report.", dir=out_dir.parent))
-    try:
-        _write_report_files(stage, out_dir, result, result_path, model, points, workspace_file,
-                            robot_model, cell, meshcat, landscape_resolution, landscape_margin,
-                            started, timings, notes, written)  # fmt: skip
-        for name in written + [INDEX, MANIFEST]:
-            os.replace(stage / name, out_dir / name)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    # Our own files from an earlier run that this run did not produce would be stale.
-    for name in stale - set(written) - {INDEX, MANIFEST}:
-        with contextlib.suppress(OSError):
-            (out_dir / name).unlink()
+    with outputs:
+        _write_report_files(outputs.staged, out_dir, result, result_path, model, points,
+                            workspace_file, robot_model, cell, meshcat, landscape_resolution,
+                            landscape_margin, started, timings, notes, written)  # fmt: skip
     return out_dir / INDEX
 
 
 def _write_report_files(
-    stage: Path,
+    staged: Callable[[Path], Path],
     out_dir: Path,
     result: PlacementResult,
     result_path: Path,
@@ -239,7 +233,7 @@ def _write_report_files(
 
     def figure(name: str, draw: Callable[[Path], object]) -> None:
         t0 = time.perf_counter()
-        draw(stage / name)
+        draw(staged(out_dir / name))
         timings[name] = round(time.perf_counter() - t0, 3)
         written.append(name)
 
@@ -275,7 +269,7 @@ def _write_report_files(
         figure("clearances.png", lambda p: plots.plot_clearances(result, path=p))
 
     t0 = time.perf_counter()
-    scene_note = _write_scene(stage / SCENE, meshcat, result, robot_model, model, cell)
+    scene_note = _write_scene(staged(out_dir / SCENE), meshcat, result, robot_model, model, cell)
     if scene_note is None:
         written.append(SCENE)
         timings[SCENE] = round(time.perf_counter() - t0, 3)
@@ -283,7 +277,7 @@ def _write_report_files(
         notes.append(scene_note)
 
     timings["total"] = round(time.perf_counter() - started, 3)
-    index = stage / INDEX
+    index = staged(out_dir / INDEX)
     _write_text(index, _index_html(result, result_path, workspace_file, written, notes, timings))
     manifest = {
         "format": _MANIFEST_FORMAT,
@@ -295,7 +289,7 @@ def _write_report_files(
         "notes": notes,
         "timings_s": timings,
     }
-    _write_text(stage / MANIFEST, json.dumps(manifest, indent=1) + "\n")
+    _write_text(staged(out_dir / MANIFEST), json.dumps(manifest, indent=1) + "\n")
 
 
 def _write_scene(
