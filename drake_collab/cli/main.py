@@ -7,6 +7,7 @@ problem; no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from dataclasses import replace
@@ -387,8 +388,10 @@ def main(argv: list[str] | None = None) -> int:
     from drake_collab.search.workers import Terminated, stop_on_sigterm
 
     args = build_parser().parse_args(argv)
+    # (A sweep leaves SIGTERM to Dask, whose processes are not restart workers.)
+    on_sigterm = stop_on_sigterm() if args.command != "sweep" else contextlib.nullcontext()
     try:
-        with stop_on_sigterm(), drake_failures():
+        with on_sigterm, drake_failures():
             return int(args.func(args))
     except (DrakeCollabError, OSError) as err:
         print(f"drake-collab {args.command}: error: {_one_line(err)}", file=sys.stderr)
