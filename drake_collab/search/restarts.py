@@ -22,6 +22,7 @@ from drake_collab.schema.solvers import DescentConfig
 from drake_collab.search.callback import PlacementCallback
 from drake_collab.search.descent import Stopped
 from drake_collab.search.methods import CostEvaluator
+from drake_collab.search.workers import dying_with_parent
 from drake_collab.workspace import plausibility as plausibility
 
 
@@ -141,7 +142,7 @@ def _restarts_in_processes(
     with ProcessPoolExecutor(
         max_workers=workers,
         mp_context=context,
-        initializer=_start_worker,
+        initializer=dying_with_parent(_start_worker),
         initargs=(evaluator, bounds, descent, max_iterations),
     ) as pool:
         futures = {pool.submit(_run_restart, theta): i for i, theta in enumerate(starts)}
