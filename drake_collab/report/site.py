@@ -229,7 +229,7 @@ def _write_report_files(
     written: list[str],
 ) -> None:
     from drake_collab.cost.placement_cost import PlacementCost
-    from drake_collab.report import plots as plots
+    from drake_collab.report import plots
 
     def figure(name: str, draw: Callable[[Path], object]) -> None:
         t0 = time.perf_counter()

@@ -22,7 +22,6 @@ from drake_collab.results.placement_result import PlacementResult
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost
 from drake_collab.search.restarts import RestartRun
-from drake_collab.workspace import plausibility as plausibility
 
 
 def final_evaluation(cost: PlacementCost, theta: Placement | npt.ArrayLike) -> CostBreakdown:

@@ -1,4 +1,4 @@
-"""What a descent asks of the cost it descends: the evaluator protocol."""
+"""What a descent asks of the cost it descends (the evaluator protocol); one cost or a sum."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import numpy as np
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.cost.summed import SummedCost
-from drake_collab.workspace import plausibility as plausibility
 
 __all__ = ["Evaluator"]
 

@@ -8,7 +8,6 @@ import numpy as np
 
 from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.search.evaluator import AnyCost, for_each_take
-from drake_collab.workspace import plausibility as plausibility
 
 
 def keyframe_cost(cost: AnyCost, keyframes: int | None) -> AnyCost | None:

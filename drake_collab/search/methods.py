@@ -15,7 +15,6 @@ from drake_collab.schema.solvers import DescentConfig
 from drake_collab.search.descent import descend, finite_difference_gradient
 from drake_collab.search.evaluator import AnyCost, take_costs
 from drake_collab.search.lbfgs import descend_lbfgsb
-from drake_collab.workspace import plausibility as plausibility
 
 
 class CostEvaluator:

@@ -48,7 +48,7 @@ from drake_collab.search.evaluator import AnyCost, for_each_take, take_costs
 from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.methods import CostEvaluator
 from drake_collab.search.restarts import run_restarts, worker_count
-from drake_collab.workspace import plausibility as plausibility
+from drake_collab.workspace import plausibility
 from drake_collab.workspace.density import WorkspaceDensity
 
 __all__ = ["default_bounds", "optimize_placement"]

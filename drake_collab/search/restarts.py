@@ -23,7 +23,6 @@ from drake_collab.search.callback import PlacementCallback
 from drake_collab.search.descent import Stopped
 from drake_collab.search.methods import CostEvaluator
 from drake_collab.search.workers import dying_with_parent
-from drake_collab.workspace import plausibility as plausibility
 
 
 @dataclass
