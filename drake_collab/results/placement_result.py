@@ -21,6 +21,7 @@ from drake_collab.exceptions import ConfigError, DataFormatError, InvalidInputEr
 from drake_collab.geometry.placement import Placement
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.results.history import RestartHistory
+from drake_collab.results.metadata import RunMetadata
 from drake_collab.schema.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -72,7 +73,8 @@ class PlacementResult:
         wall_time: seconds the optimisation took.
         joint_names, lower_limits, upper_limits, velocity_limits: the robot's joints.
         robot_name: the robot's name; method: the optimisation method used.
-        metadata: facts about the run (workers used, ...).
+        metadata: facts about the run (:class:`~drake_collab.results.metadata.RunMetadata`:
+            workers used, ...; a plain mapping given here is read as its JSON).
         scenario: the problem as solved (canonical form): robot, cell, weights,
             bounds, solver settings, restarts, seed. Running it again gives the
             same θ* to the bit.
@@ -106,11 +108,14 @@ class PlacementResult:
     velocity_limits: np.ndarray
     robot_name: str = ""
     method: str = ""
-    metadata: dict = field(default_factory=dict)
+    metadata: RunMetadata = field(default_factory=RunMetadata)
     scenario: Scenario | None = None
     human_comfort: float = float("nan")
     clearance: np.ndarray | None = None
     human_clearance: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.metadata = RunMetadata.from_json(self.metadata)
 
     # ------------------------------------------------------------------ views
     @property
@@ -283,7 +288,7 @@ class PlacementResult:
             "demo_name": demo.name,
             "stop_reasons": [h.stop_reason for h in self.history],
             "coarse_iterates": [h.coarse_iterates for h in self.history],
-            "metadata": self.metadata,
+            "metadata": self.metadata.to_json(),
             "human_comfort": None if np.isnan(self.human_comfort) else self.human_comfort,
         }
         arrays = {
@@ -431,9 +436,7 @@ class PlacementResult:
         theta = np.asarray(meta.get("theta"), dtype=object)
         if theta.shape != (3,) or not all(_finite_number(v) for v in theta):
             raise DataFormatError("'theta' must be 3 finite numbers (x, y, yaw)", path=path)
-        metadata = meta.get("metadata", {})
-        if not isinstance(metadata, dict):
-            raise DataFormatError("'metadata' must be a JSON object", path=path)
+        metadata = RunMetadata.from_json(meta.get("metadata", {}), path=path)
         return cls(
             theta=Placement.from_array(np.asarray(theta, dtype=float)),
             cost=cost,

@@ -44,6 +44,7 @@ from drake_collab.exceptions import (
 from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.results.history import RestartHistory
+from drake_collab.results.metadata import RunMetadata
 from drake_collab.results.multi_take import MultiTakeResult
 from drake_collab.results.placement_result import PlacementResult, warn_unreachable
 from drake_collab.schema.batch_ik import BatchIkConfig
@@ -1007,11 +1008,11 @@ def _take_result(
         velocity_limits=robot.velocity_limits.copy(),
         robot_name=robot.name,
         method=scenario.method,
-        metadata={
-            "workers": found.workers,
-            "joint_margin_relaxed": found.margin_relaxed,
+        metadata=RunMetadata(
+            workers=found.workers,
+            joint_margin_relaxed=found.margin_relaxed,
             **metadata,
-        },  # fmt: skip
+        ),  # fmt: skip
         scenario=scenario,
         human_comfort=cost.human_comfort(placed),
         **_exact_clearances(robot, with_cell, scenario, cost, placed, ik.q),

@@ -1366,15 +1366,18 @@ def _run_task(task: _Task) -> dict[str, Any]:
             row = _summary_row(result, task, robot, _notes(caught))
             row["worker"] = worker
             row["wall_time_s"] = time.perf_counter() - started
-            result.metadata["sweep"] = {
-                "format": _FORMAT,
-                "job": task.name,
-                "inputs_hash": task.inputs_hash,
-                "demo": task.demo,
-                "workspace": task.workspace,
-                "role": task.role,
-                "row": {k: v for k, v in row.items() if k != "worker"},
-            }
+            result.metadata = replace(
+                result.metadata,
+                sweep={
+                    "format": _FORMAT,
+                    "job": task.name,
+                    "inputs_hash": task.inputs_hash,
+                    "demo": task.demo,
+                    "workspace": task.workspace,
+                    "role": task.role,
+                    "row": {k: v for k, v in row.items() if k != "worker"},
+                },
+            )
             result.save(task.result_path, overwrite=True)
         return {"row": row}
     except Exception as err:  # noqa: BLE001 - every job error is reported, the sweep goes on
@@ -1451,7 +1454,7 @@ def _run_robust_task(task: _RobustTask) -> dict[str, Any]:
                 "row": {k: v for k, v in row.items() if k != "worker"},
             }
             for take_result in result.takes:
-                take_result.metadata = {**take_result.metadata, "sweep": record}
+                take_result.metadata = replace(take_result.metadata, sweep=record)
             stage = "saving"
             result.save(task.result_path, overwrite=True)
         return {"row": row}
