@@ -104,7 +104,7 @@ def make_inputs(folder: Path, rate: float) -> None:
 
 
 def make_jobs(folder: Path, scenario: Any) -> list[Any]:
-    from drake_collab.sweep.runner import Job
+    from drake_collab.sweep import Job
 
     return [
         Job(
@@ -121,21 +121,22 @@ def make_jobs(folder: Path, scenario: Any) -> list[Any]:
     ]
 
 
-def run_serial(jobs: list[Any], out: Path) -> tuple[float, list[dict[str, Any]], int, int]:
+def run_serial(jobs: list[Any], out: Path) -> tuple[float, list[Any], int, int]:
     """The jobs one after the other in this process; the per-job code the workers run."""
-    from drake_collab.sweep.runner import _Preparer, _run_task
+    from drake_collab.sweep.prepare import Preparer
+    from drake_collab.sweep.tasks import run_job_task
 
     out.mkdir()
-    preparer = _Preparer(out)
+    preparer = Preparer(out)
     tasks = [preparer.task(job) for job in jobs]
     started = time.perf_counter()
     cpu = time.process_time()
-    outcomes = [_run_task(task) for task in tasks]
+    outcomes = [run_job_task(task) for task in tasks]
     elapsed = time.perf_counter() - started
     SERIAL_CPU.append(time.process_time() - cpu)
     task_bytes = max(len(pickle.dumps(t)) for t in tasks)
     outcome_bytes = max(len(pickle.dumps(o)) for o in outcomes)
-    return elapsed, [o["row"] for o in outcomes], task_bytes, outcome_bytes
+    return elapsed, outcomes, task_bytes, outcome_bytes
 
 
 SERIAL_CPU: list[float] = []
@@ -208,7 +209,7 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     from drake_collab.schema.scenario import Scenario
-    from drake_collab.sweep.runner import run_sweep
+    from drake_collab.sweep import run_sweep
 
     scenario = Scenario(restarts=args.restarts, max_iterations=args.max_iterations, keyframes=None)
     root = Path(tempfile.mkdtemp(prefix="sweep_benchmark_"))

@@ -29,6 +29,12 @@ from drake_collab.exceptions import ConfigError, InvalidInputError  # noqa: E402
 from drake_collab.io import load_demo, load_points, save_demo_npz, save_points  # noqa: E402
 from drake_collab.schema.cell import Cell  # noqa: E402
 from drake_collab.schema.scenario import Scenario, save_scenario  # noqa: E402
+from drake_collab.sweep import (  # noqa: E402
+    Job,
+    SweepConfig,
+    load_sweep,
+    run_sweep,
+)
 from drake_collab.sweep.report import (  # noqa: E402
     COLUMNS,
     RobustGroup,
@@ -36,12 +42,6 @@ from drake_collab.sweep.report import (  # noqa: E402
     compare_with_takes,
     theta_spread,
     write_report,
-)
-from drake_collab.sweep.runner import (  # noqa: E402
-    Job,
-    SweepConfig,
-    load_sweep,
-    run_sweep,
 )
 from drake_collab.workspace.model import HumanWorkspaceModel  # noqa: E402
 

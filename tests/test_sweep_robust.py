@@ -31,12 +31,12 @@ from drake_collab.cost.breakdown import COST_TERMS  # noqa: E402
 from drake_collab.io import load_demo, save_demo_npz, save_points  # noqa: E402
 from drake_collab.schema.cell import Cell  # noqa: E402
 from drake_collab.schema.scenario import Scenario, save_scenario  # noqa: E402
+from drake_collab.sweep import Job, add_sweep_arguments, load_sweep, run_sweep  # noqa: E402
 from drake_collab.sweep.report import (  # noqa: E402
     ROBUST_COLUMNS,
     compare_with_takes,
     write_report,
 )
-from drake_collab.sweep.runner import Job, add_sweep_arguments, load_sweep, run_sweep  # noqa: E402
 
 SCENARIO = Scenario(restarts=1, max_iterations=3, keyframes=None)
 LEFT = "table_left__iiwa14__swapped"

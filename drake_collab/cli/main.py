@@ -195,7 +195,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
-        from drake_collab.sweep.runner import run_sweep_command
+        from drake_collab.sweep.command import run_sweep_command
     except ImportError as err:
         raise DrakeCollabError(
             f"drake-collab sweep needs Dask distributed ({err.name} is missing): "
@@ -284,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser(
         "sweep", help="many demos × cells × robots × roles on Dask, resumable (extra: scale)"
     )
-    from drake_collab.sweep.runner import add_sweep_arguments  # (Dask is imported only to run)
+    from drake_collab.sweep.command import add_sweep_arguments  # (Dask is imported only to run)
 
     add_sweep_arguments(sweep)
     sweep.set_defaults(func=_cmd_sweep)

@@ -3,7 +3,7 @@
 import sys
 
 # Run the imported module's function, so Dask pickles tasks by reference
-# (drake_collab.sweep.runner._run_task), not by value from __main__.
-from drake_collab.sweep.runner import _main
+# (drake_collab.sweep.tasks.run_job_task), not by value from __main__.
+from drake_collab.sweep.command import main
 
-sys.exit(_main())
+sys.exit(main())
