@@ -468,3 +468,91 @@ def test_the_robust_placement_hook_compares_one_layout_with_the_per_take_optima(
     other = group[1]
     distance = math.hypot(other["x_m"] - stand_in.theta.x, other["y_m"] - stand_in.theta.y)
     assert float(cells[10]) == pytest.approx(distance, rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("address", "message"),
+    [
+        ("not an address", "'not an address' is not a Dask scheduler address"),
+        ("tcp://scheduler", "'tcp://scheduler' is not a Dask scheduler address"),
+        ("scheduler:port", "is not a Dask scheduler address"),
+        ("tcp://scheduler:99999", "is not a Dask scheduler address"),
+        ("http://scheduler:8786", "unknown protocol 'http'"),
+        ("inproc://", "no inproc location"),
+        ("  ", "is empty"),
+        ("no_such_scheduler.json", "scheduler file no_such_scheduler.json does not exist"),
+    ],
+)
+def test_a_malformed_scheduler_address_fails_at_once(inputs, tmp_path, address, message):
+    started = time.monotonic()
+    with pytest.raises(ConfigError, match=message) as info:
+        run_sweep(eight_jobs(inputs)[:1], tmp_path / "sweep", client=address, progress=False)
+    assert "expected tcp://HOST:PORT" in str(info.value) or "does not exist" in message
+    assert time.monotonic() - started < 5.0
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_well_formed_scheduler_addresses_and_files_are_accepted(tmp_path):
+    from drake_collab.sweep.cluster import Scheduler, check_client
+
+    for address in (
+        "tcp://127.0.0.1:8786",
+        "127.0.0.1:8786",
+        "scheduler.example.org:8786",
+        "tcp://[::1]:8786",
+        "tls://scheduler:8786",
+        "ws://scheduler:8786",
+        "inproc://10.0.0.1/1234/1",
+    ):
+        assert check_client(address) == Scheduler(address=address)
+    file = tmp_path / "scheduler.json"
+    file.write_text('{"address": "tcp://127.0.0.1:8786"}')
+    assert check_client(str(file)) == Scheduler(scheduler_file=str(file))
+    assert check_client(None) is None
+    with pytest.raises(InvalidInputError, match="client must be a distributed.Client"):
+        check_client(8786)
+
+
+def test_a_scheduler_that_does_not_answer_fails_soon_naming_it(inputs, tmp_path):
+    """The command line, in a fresh process: the address in the error, no Client.__del__ noise."""
+    import socket
+
+    from drake_collab.sweep import cluster
+
+    assert cluster._CONNECT_TIMEOUT <= 10.0
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    config = tmp_path / "sweep.yaml"
+    config.write_text(
+        f"demos: [{inputs}/take0.npz]\ncells: [{{name: table_left, workspace: "
+        f"{inputs}/table_left.csv}}]\nscenario: {inputs}/scenario.yaml\n"
+    )
+    script = (
+        "import sys\n"
+        "from drake_collab.sweep import cluster, command\n"
+        "cluster._CONNECT_TIMEOUT = 1.0\n"
+        "sys.exit(command.main(sys.argv[1:]))\n"
+    )
+    started = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(config), "--out", str(tmp_path / "out"),
+         "--scheduler", address, "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    elapsed = time.monotonic() - started
+    assert done.returncode == 2, done.stderr
+    assert f"cannot reach the Dask scheduler at {address}" in done.stderr
+    assert "Traceback" not in done.stderr and "__del__" not in done.stderr, done.stderr
+    assert elapsed < 60.0
+
+
+@pytest.mark.slow
+def test_a_scheduler_file_names_the_scheduler(client, tmp_path):
+    from drake_collab.sweep.cluster import check_client, connect, workers_of
+
+    file = tmp_path / "scheduler.json"
+    file.write_text(f'{{"address": "{client.scheduler.address}"}}')
+    with connect(check_client(str(file)), 1) as connected:
+        assert workers_of(connected) == 2

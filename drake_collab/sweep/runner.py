@@ -80,7 +80,7 @@ from typing import TYPE_CHECKING, Any
 
 from drake_collab.exceptions import DrakeCollabError, InvalidInputError
 from drake_collab.sweep.analysis import RobustGroup, compare_with_takes
-from drake_collab.sweep.cluster import connect, cores, run_tasks, workers_of
+from drake_collab.sweep.cluster import check_client, connect, cores, run_tasks, workers_of
 from drake_collab.sweep.folder import claim, remove_temporaries
 from drake_collab.sweep.jobs import Job, check_jobs, labels_of
 from drake_collab.sweep.prepare import Preparer
@@ -216,8 +216,9 @@ def run_sweep(
             jobs with the same inputs are skipped); results are
             ``out_dir/<name>.npz``. Must be writable from every worker.
         client: None (a ``LocalCluster`` on this machine: processes, one thread
-            each), a ``distributed.Client`` (left open), or a scheduler address
-            (``"tcp://host:8786"``).
+            each), a ``distributed.Client`` (left open), a scheduler address
+            (``"tcp://host:8786"``, ``"host:8786"``, ``"inproc://..."``) or a
+            scheduler file (the JSON ``dask scheduler --scheduler-file`` writes).
         n_workers: processes of the local cluster (default: the cores, at most
             the jobs to run); only with ``client=None``.
         progress: show a progress bar over jobs.
@@ -235,7 +236,9 @@ def run_sweep(
 
     Raises:
         InvalidInputError: bad jobs (types, repeated names), an ``out_dir`` that
-            holds files but is not a sweep's, n_workers with a client.
+            holds files but is not a sweep's, n_workers with a client, a
+            scheduler that does not answer (within 10 s).
+        ConfigError: a scheduler address that is not one (at once).
         SweepInterrupted: on Ctrl-C, after the summary of what finished is written.
     """
     from tqdm import tqdm
@@ -253,6 +256,7 @@ def run_sweep(
         raise InvalidInputError(f"retries must be an integer >= 0, got {retries!r}")
     if not isinstance(robust, bool):
         raise InvalidInputError(f"robust must be True or False, got {robust!r}")
+    target = check_client(client)
     out = Path(out_dir).resolve()
     claim(out)
     summary = SweepSummary(out_dir=out, robust=robust)
@@ -375,7 +379,7 @@ def run_sweep(
             def dask_client() -> Client:
                 if not connected:
                     n_local = min(n_workers or cores(), len(pending) + len(groups))
-                    connected.append(stack.enter_context(connect(client, n_local)))
+                    connected.append(stack.enter_context(connect(target, n_local)))
                     summary.workers = workers_of(connected[0])
                 return connected[0]
 
