@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,7 @@ from drake_collab.exceptions import (
 )
 from drake_collab.geometry.placement import Placement
 from drake_collab.motion.demo import CollaborativeDemo
+from drake_collab.results.metadata import RunMetadata
 from drake_collab.results.placement_result import PlacementResult
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost
@@ -75,7 +77,7 @@ def take_result(
     robot: Robot,
     scenario: Scenario,
     with_cell: Robot | None,
-    metadata: dict,
+    metadata: dict[str, Any],
 ) -> PlacementResult:
     """One take's :class:`PlacementResult` at the θ* the search found."""
     ik = final.ik
@@ -101,11 +103,11 @@ def take_result(
         velocity_limits=robot.velocity_limits.copy(),
         robot_name=robot.name,
         method=scenario.method,
-        metadata={
-            "workers": found.workers,
-            "joint_margin_relaxed": found.margin_relaxed,
+        metadata=RunMetadata(
+            workers=found.workers,
+            joint_margin_relaxed=found.margin_relaxed,
             **metadata,
-        },  # fmt: skip
+        ),  # fmt: skip
         scenario=scenario,
         human_comfort=cost.human_comfort(placed),
         **_exact_clearances(robot, with_cell, scenario, cost, placed, ik.q),
