@@ -15,7 +15,13 @@ from pydrake.multibody.parsing import PackageMap
 
 from drake_collab.exceptions import RobotModelError
 
-__all__ = ["MODELS_PACKAGE", "models_path", "register_package", "register_packages"]
+__all__ = [
+    "MODELS_PACKAGE",
+    "models_path",
+    "package_folders",
+    "register_package",
+    "register_packages",
+]
 
 MODELS_PACKAGE = "drake_collab_models"
 
@@ -48,3 +54,10 @@ def register_packages(
     register_package(package_map, MODELS_PACKAGE, models_path())
     for name, path in (packages or {}).items():
         register_package(package_map, name, path)
+
+
+def package_folders(packages: Mapping[str, str | Path] | None = None) -> dict[str, Path]:
+    """The local folders :func:`register_packages` registers, package name → folder."""
+    folders = {MODELS_PACKAGE: models_path()}
+    folders.update({str(name): Path(path) for name, path in (packages or {}).items()})
+    return folders

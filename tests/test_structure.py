@@ -15,7 +15,7 @@ PACKAGE = Path(drake_collab.__file__).parent
 
 # Lowest first. A module may import its own layer and the layers before it.
 LAYERS: list[tuple[str, ...]] = [
-    ("_version", "exceptions", "_files", "_packages"),
+    ("_version", "exceptions", "_files", "_packages", "_paths"),
     ("geometry",),
     ("motion",),
     ("schema",),

@@ -18,6 +18,7 @@ from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
 from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
+from drake_collab.geometry.transforms import rigid_transform
 
 __all__ = ["KinematicChain"]
 
@@ -150,7 +151,7 @@ class KinematicChain:
             X = plant.CalcRelativeTransform(context, joint.frame_on_child(), frame)
             R_links.append(X.rotation().matrix())
             p_links.append(X.translation())
-        X_EH = RigidTransform() if tool_offset is None else RigidTransform(tool_offset)
+        X_EH = RigidTransform() if tool_offset is None else rigid_transform(tool_offset)
         X_last = RigidTransform(RotationMatrix(R_links[-1]), p_links[-1]).multiply(X_EH)
         R_links[-1], p_links[-1] = X_last.rotation().matrix(), X_last.translation()
         chain = cls(

@@ -46,6 +46,7 @@ from drake_collab.exceptions import (
 )
 from drake_collab.geometry.placement import Placement
 from drake_collab.geometry.rotations import matrix_to_quaternion, quaternion_angle
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
@@ -204,7 +205,7 @@ class PlacementCost:
                 f"batch_config must be a BatchIkConfig, got {type(batch_config).__name__}"
             )
         self.batch_config = (batch_config or BatchIkConfig()).validate()
-        self.tool_offset = None if tool_offset is None else RigidTransform(tool_offset)
+        self.tool_offset = None if tool_offset is None else rigid_transform(tool_offset)
         center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {x_center!r}")

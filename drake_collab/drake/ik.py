@@ -28,6 +28,7 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, Solve
 from drake_collab.drake.robot import Robot
 from drake_collab.exceptions import ConfigError, InvalidInputError
 from drake_collab.geometry.rotations import rotation_angle
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.schema.solvers import IkConfig
 
 __all__ = [
@@ -151,7 +152,7 @@ class _FrameSolver:
         self.robot = robot
         self.config = config
         # X_EH: the controlled frame H, fixed in the end-effector frame E.
-        self.X_EH = RigidTransform() if tool_offset is None else RigidTransform(tool_offset)
+        self.X_EH = RigidTransform() if tool_offset is None else rigid_transform(tool_offset)
         self.p_EH = self.X_EH.translation().copy()
         self.R_EH = self.X_EH.rotation()
         self.solver = _Solver(config)

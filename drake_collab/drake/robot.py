@@ -21,6 +21,7 @@ standalone plant context and a standalone scene-graph context whose pose input
 it fills from the plant on every :meth:`Robot.query_object` call.
 """
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import cast
@@ -37,13 +38,20 @@ from pydrake.systems.framework import Context, Diagram
 
 # models_path and register_package live in _packages (the cell module uses them without
 # importing this one) and are re-exported from here.
-from drake_collab._packages import models_path, register_package, register_packages
+from drake_collab._packages import (
+    models_path,
+    package_folders,
+    register_package,
+    register_packages,
+)
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import (
     FrameNotFoundError,
     InvalidInputError,
     RobotModelError,
 )
 from drake_collab.schema.cell import Cell
+from drake_collab.schema.model_files import ModelFileError, check_model_file, resolve_url
 from drake_collab.schema.robot_source import (
     _MODEL_SUFFIXES,
     SHIPPED_MODELS,
@@ -69,7 +77,7 @@ def _build_robot(source: RobotSource, *, cell: Cell | None = None) -> "Robot":
     plant = builder.plant()
     parser = builder.parser()
     register_packages(parser.package_map(), source.packages)
-    instance = _add_model(parser, url, base_frame=source.base_frame)
+    instance = _add_model(parser, url, base_frame=source.base_frame, packages=source.packages)
     if shipped is not None:
         _set_shipped_defaults(plant, instance, shipped)
     if cell is not None:
@@ -272,6 +280,7 @@ class Robot:
         self.velocity_limits = np.array(
             [min(-j.velocity_lower_limits()[0], j.velocity_upper_limits()[0]) for j in joints]
         )
+        self._check_plant_limits()
         self.acceleration_limits = self._acceleration_limits(acceleration_limits)
         self.rest_posture = (
             self._default_rest()
@@ -365,6 +374,30 @@ class Robot:
                     "poses only its diagram knows: pass diagram= as well "
                     f"(Drake said: {err})"
                 ) from err
+
+    def _check_plant_limits(self) -> None:
+        """Every joint's position and velocity limits usable: no NaN, lower <= upper, speed > 0.
+
+        A zero velocity limit would make every speed ratio NaN (and a saved result
+        unreadable); a plant built in code is not checked by Drake's parsers.
+        """
+        where = (
+            f" (from {self.source.url})"
+            if self.source is not None and self.source.url
+            else (f" (robot '{self.name}')" if self.name else "")
+        )
+        for j, name in enumerate(self.joint_names):
+            lo, hi, v = self.lower_limits[j], self.upper_limits[j], self.velocity_limits[j]
+            if math.isnan(lo) or math.isnan(hi) or lo > hi:
+                raise RobotModelError(
+                    f"joint '{name}'{where}: position limits [{lo:g}, {hi:g}] [rad or m] must "
+                    "be numbers with lower <= upper"
+                )
+            if not v > 0:
+                raise RobotModelError(
+                    f"joint '{name}'{where}: velocity limit {v + 0.0:g} [rad/s or m/s] must be "
+                    "positive (set it with joint.set_velocity_limits, or leave it unlimited)"
+                )
 
     def _acceleration_limits(self, given: npt.ArrayLike | None) -> np.ndarray | None:
         if given is not None:
@@ -561,17 +594,47 @@ def _root_bodies(plant: MultibodyPlant, instance: ModelInstanceIndex) -> list[Ri
     return [plant.get_body(b) for b in plant.GetBodyIndices(instance) if int(b) not in children]
 
 
-def _add_model(parser: Parser, url: str, *, base_frame: str | None) -> ModelInstanceIndex:
+def _check_model_file(url: str, packages: Mapping[str, str | Path] | None) -> None:
+    """Refuse the model file's bad limits and shapes before Drake parses it (and aborts).
+
+    Drake aborts the process on a URDF joint with lower > upper or a negative
+    velocity limit, and loads a zero velocity limit (every speed ratio is then
+    NaN); see :mod:`drake_collab.schema.model_files`.
+    """
+    folders = package_folders(packages)
+    path = resolve_url(url, folders)
+    if path is None:
+        return  # a package we do not have locally: Drake's parser reports it
+    reason = not_a_file(path)
+    if reason is not None:
+        if "://" in url and reason == "no such file":
+            return  # Drake's parser names the URL and the package
+        raise RobotModelError(
+            f"robot model file not found: {path}"
+            if reason == "no such file"
+            else f"robot model file {path} is {reason}"
+        )
+    try:
+        check_model_file(path, resolve=folders)
+    except ModelFileError as err:
+        raise RobotModelError(f"robot model {err}") from None
+
+
+def _add_model(
+    parser: Parser,
+    url: str,
+    *,
+    base_frame: str | None,
+    packages: Mapping[str, str | Path] | None = None,
+) -> ModelInstanceIndex:
     """Parse ``url`` with ``parser`` and weld its base (see :func:`add_robot_model`)."""
     plant = parser.plant()
+    _check_model_file(url, packages)
     try:
         if "://" in url:
             instances = parser.AddModelsFromUrl(url)
         else:
-            path = Path(url)
-            if not path.is_file():
-                raise RobotModelError(f"robot model file not found: {path}")
-            instances = parser.AddModels(file_name=str(path))
+            instances = parser.AddModels(file_name=str(Path(url)))
     except RuntimeError as err:
         raise RobotModelError(f"could not parse robot model {url}: {err}") from err
     instance = instances[0]
@@ -608,7 +671,7 @@ def add_robot_model(
     """
     parser = Parser(plant)
     register_packages(parser.package_map(), packages)
-    return _add_model(parser, url, base_frame=base_frame)
+    return _add_model(parser, url, base_frame=base_frame, packages=packages)
 
 
 def _model_stem(url: str) -> str:

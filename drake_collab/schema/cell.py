@@ -52,8 +52,10 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.planning import RobotDiagramBuilder
 
-from drake_collab._packages import register_packages
+from drake_collab._packages import package_folders, register_packages
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError
+from drake_collab.schema.model_files import ModelFileError, check_model_file
 
 __all__ = [
     "CELL_MODEL_NAME",
@@ -705,8 +707,17 @@ class _Piece(NamedTuple):
 def _read_collision_geometry(
     path: Path, packages: Mapping[str, str | Path] | None, skip: Sequence[str], kind: str
 ) -> list[_Piece]:
-    if not path.is_file():
-        raise InvalidInputError(f"{kind} file not found: {path}")
+    reason = not_a_file(path)
+    if reason is not None:
+        raise InvalidInputError(
+            f"{kind} file not found: {path}" if reason == "no such file" else f"{path}: {reason}"
+        )
+    try:
+        # Drake takes a zero or negative box size in an SDF for sdformat's default
+        # (a 1 m cube), and aborts on one in a URDF: read the numbers first.
+        check_model_file(path, resolve=package_folders(packages))
+    except ModelFileError as err:
+        raise InvalidInputError(str(err)) from None
     builder = RobotDiagramBuilder(time_step=0.0)
     parser = builder.parser()
     register_packages(parser.package_map(), packages)

@@ -41,6 +41,7 @@ from pydrake.math import RigidTransform
 from drake_collab._files import atomic_write
 from drake_collab.exceptions import ConfigError, InvalidInputError
 from drake_collab.geometry.placement import PlacementBounds
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
 from drake_collab.schema.clearance import ClearanceConfig
@@ -218,9 +219,10 @@ class Scenario:
             X = self.tool_offset.GetDeterministicValue()
         except (RuntimeError, TypeError, ValueError) as err:
             raise ConfigError(f"tool_offset: {err}") from err
-        if not np.all(np.isfinite(X.GetAsMatrix4())):
-            raise ConfigError("tool_offset must be finite")
-        return X
+        try:
+            return rigid_transform(X)
+        except InvalidInputError as err:
+            raise ConfigError(str(err)) from None
 
     def placement_bounds(self) -> PlacementBounds | None:
         """The search box (None: the default box around the robot)."""
@@ -283,13 +285,98 @@ def _which_key(schema: type, text: str, err: BaseException) -> str:
 
 _Typed = TypeVar("_Typed")
 
+# A settings file nested deeper than this is not a settings file (and would make the
+# recursive YAML readers fail with a RecursionError).
+MAX_YAML_DEPTH = 64
+
+
+@dataclass
+class _Open:
+    """A YAML collection being read: where it is, and (a mapping) the keys seen so far."""
+
+    where: str
+    keys: dict[str, int] | None  # None: a sequence
+    expect_key: bool = True
+    key: str = ""
+    index: int = 0
+
+    def child(self) -> str:
+        """The place of the node that comes next in this collection."""
+        if self.keys is None:
+            return f"{self.where}[{self.index}]"
+        return f"{self.where}.{self.key}" if self.where else self.key
+
+
+def _check_yaml_structure(text: str, source: str, what: str) -> bool:
+    """Refuse duplicate keys (at any depth) and absurd nesting; return False for an empty file.
+
+    YAML readers keep the last of two equal keys without a word (``restarts: 1``
+    then ``restarts: 2`` is 2). PyYAML's event parser is not recursive, so this
+    runs on any text; the recursive readers run only after it.
+    """
+    stack: list[_Open] = []
+    nodes = 0
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                stack.pop()
+                continue
+            if not isinstance(event, yaml.NodeEvent):
+                continue
+            nodes += 1
+            line = event.start_mark.line + 1
+            where = ""
+            if stack:
+                parent = stack[-1]
+                if parent.keys is None:
+                    where = parent.child()
+                    parent.index += 1
+                elif parent.expect_key:
+                    parent.expect_key = False
+                    parent.key = event.value if isinstance(event, yaml.ScalarEvent) else "?"
+                    if isinstance(event, yaml.ScalarEvent) and event.value != "<<":
+                        if event.value in parent.keys:
+                            inside = f" (in '{parent.where}')" if parent.where else ""
+                            raise ConfigError(
+                                f"{source}: key '{event.value}'{inside} appears twice, on lines "
+                                f"{parent.keys[event.value]} and {line}; a YAML reader would "
+                                "silently keep the last one"
+                            )
+                        parent.keys[event.value] = line
+                else:
+                    where = parent.child()
+                    parent.expect_key = True
+            if isinstance(event, yaml.CollectionStartEvent):
+                if len(stack) >= MAX_YAML_DEPTH:
+                    raise ConfigError(
+                        f"{source}, line {line}: nested more than {MAX_YAML_DEPTH} levels deep; "
+                        f"a {what} is a few levels deep"
+                    )
+                mapping = isinstance(event, yaml.MappingStartEvent)
+                stack.append(_Open(where, {} if mapping else None))
+            elif nodes == 1 and isinstance(event, yaml.ScalarEvent):
+                # A document that is one scalar: null (`~`, `null`, nothing) is an empty file.
+                if event.value in ("", "~", "null", "Null", "NULL") and event.implicit[0]:
+                    nodes = 0
+    except yaml.YAMLError as err:
+        raise ConfigError(
+            f"{source}: not a valid {what}: YAML syntax error: {_one_line(err)}"
+        ) from err
+    return nodes > 0
+
 
 def parse_typed_yaml(text: str, schema: type[_Typed], *, source: str, what: str) -> _Typed:
     """``text`` read into the dataclass ``schema`` and validated (its ``validate()``).
 
     Errors are :class:`ConfigError` naming ``source`` and, where Drake's reader
-    does not say, the top-level key.
+    does not say, the top-level key. Duplicate keys and nesting deeper than
+    :data:`MAX_YAML_DEPTH` are refused; an empty (or comment-only) text is the
+    default ``schema()`` (every field is optional).
     """
+    if not isinstance(text, str):
+        raise ConfigError(f"{source}: expected YAML text, got {type(text).__name__}")
+    if not _check_yaml_structure(text, source, what):
+        text = "{}"
     try:
         value = yaml_load_typed(schema=schema, data=text)
     except Exception as err:  # noqa: BLE001 - Drake and PyYAML raise many kinds

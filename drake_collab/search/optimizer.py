@@ -42,6 +42,7 @@ from drake_collab.exceptions import (
     WorkerError,
 )
 from drake_collab.geometry.placement import Placement, PlacementBounds
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.results.history import RestartHistory
 from drake_collab.results.multi_take import MultiTakeResult
@@ -421,22 +422,7 @@ def _as_transform(tool_offset: object) -> Transform:
     """A user's X_EH (RigidTransform, 4×4 array or schema Transform) as a schema Transform."""
     if isinstance(tool_offset, Transform):
         return tool_offset
-    try:
-        if isinstance(tool_offset, RigidTransform):
-            X = tool_offset
-        else:
-            matrix = np.asarray(tool_offset, dtype=float)
-            if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
-                raise InvalidInputError(
-                    f"tool_offset must be a RigidTransform or a finite 4×4 array, got shape "
-                    f"{matrix.shape}"
-                )
-            X = RigidTransform(matrix)
-    except (RuntimeError, TypeError, ValueError) as err:
-        if isinstance(err, InvalidInputError):
-            raise
-        raise InvalidInputError(f"tool_offset is not a rigid transform: {err}") from err
-    return Transform(X)
+    return Transform(rigid_transform(tool_offset))
 
 
 def _takes(demo: object, demos: object) -> list[CollaborativeDemo]:
