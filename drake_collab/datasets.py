@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io.tabular import load_pose_csv
 from drake_collab.motion.demo import CollaborativeDemo
@@ -39,7 +40,10 @@ KTH_SEGMENTS = (
 
 def _kth_pose(folder: Path, stem: str) -> Trajectory:
     path = folder / f"{stem}_pose_saved.csv"
-    if not path.is_file():
+    reason = not_a_file(path)
+    if reason is not None and reason != "no such file":
+        raise DataFormatError(reason, path=path)
+    if reason is not None:
         raise DataFormatError(
             f"missing {path.name}: a KTH handover folder holds 30 CSV files "
             "(<giver|taker>_<segment>_pose_saved.csv, baton_pose_saved.csv, Wrench_*_saved.csv)",
@@ -85,6 +89,9 @@ def kth_handover(folder: str | os.PathLike[str], *, robot: str = "giver") -> Col
     human = "taker" if robot == "giver" else "giver"
     folder = Path(folder)
     if not folder.is_dir():
+        reason = not_a_file(folder)
+        if reason is not None and "symlink" in reason:
+            raise DataFormatError(reason, path=folder)
         raise FileNotFoundError(f"no KTH handover folder at {folder}")
     bodies = {
         f"{person}/{segment}": _kth_pose(folder, f"{person}_{segment}")

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from drake_collab._files import atomic_write
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import (
     DataFormatError,
     GapTooLongError,
@@ -86,9 +87,17 @@ def parse_float(cell: str, *, path: PathLike, line: int, column: str) -> float:
     return value
 
 
+def check_not_a_bad_link(path: PathLike) -> None:
+    """Refuse a symlink loop or a broken symlink by that name ("no such file" would mislead)."""
+    reason = not_a_file(path)
+    if reason is not None and "symlink" in reason:
+        raise DataFormatError(reason, path=path)
+
+
 def read_csv_rows(path: PathLike) -> list[tuple[int, list[str]]]:
     """(1-based line number, stripped cells) for every non-blank line of a CSV text file."""
     path = Path(path)
+    check_not_a_bad_link(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)
@@ -400,6 +409,7 @@ def looks_like_motive(first_line: str) -> bool:
 def load_npz(path: PathLike) -> dict[str, np.ndarray]:
     """Every array of an NPZ file (no pickles); any damage is a DataFormatError naming the file."""
     path = Path(path)
+    check_not_a_bad_link(path)
     if path.is_dir():
         raise DataFormatError("is a folder, not an NPZ file", path=path)
     if not path.exists():

@@ -36,6 +36,7 @@ from drake_collab.io._common import (
     OnLongGap,
     PathLike,
     check_max_gap,
+    check_not_a_bad_link,
     check_rate,
     default_on_long_gap,
     filled_tracks,
@@ -365,6 +366,7 @@ def load_c3d(
     converted from POINT:UNITS (m, cm, mm) to metres.
     """
     path = Path(path)
+    check_not_a_bad_link(path)
     if not path.exists():
         raise FileNotFoundError(f"no such C3D file: {path}")
     if path.is_dir():

@@ -22,6 +22,7 @@ from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     PathLike,
     check_different_bodies,
+    check_not_a_bad_link,
     looks_like_motive,
     sniff_first_line,
 )
@@ -40,6 +41,7 @@ _DEMO_SUFFIXES = ".npz, .csv or .c3d"
 def is_motive_export(path: PathLike) -> bool:
     """True when ``path`` is a Motive CSV export (or legacy OptiTrack file), by its first line."""
     path = Path(path)
+    check_not_a_bad_link(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     return looks_like_motive(sniff_first_line(path))

@@ -65,6 +65,7 @@ from drake_collab.io._common import (
     PathLike,
     check_different_bodies,
     check_max_gap,
+    check_not_a_bad_link,
     check_rate,
     default_on_long_gap,
     filled_track,
@@ -342,6 +343,7 @@ def _read(
             f"rotation_type must be 'Quaternion' or one of {', '.join(EULER_ORDERS)}, got "
             f"{rotation_type!r}"
         )
+    check_not_a_bad_link(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)

@@ -15,6 +15,7 @@ import numpy.typing as npt
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_collab._files import atomic_write
+from drake_collab._paths import not_a_file
 from drake_collab._version import __version__
 from drake_collab.cost.breakdown import COST_TERMS, CostBreakdown
 from drake_collab.exceptions import ConfigError, DataFormatError, InvalidInputError
@@ -332,8 +333,10 @@ class PlacementResult:
         raises :class:`DataFormatError` naming the file and the entry.
         """
         path = Path(path)
-        if not path.is_file():
-            raise InvalidInputError(f"{path}: no such result file")
+        reason = not_a_file(path)
+        if reason is not None:
+            raise InvalidInputError(f"{path}: no such result file" if reason == "no such file"
+                                    else f"{path}: not a result file: {reason}")  # fmt: skip
         arrays = _read_npz(path)
         reader = _Entries(arrays, path)
         try:

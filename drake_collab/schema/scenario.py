@@ -39,6 +39,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform
 
 from drake_collab._files import atomic_write
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import ConfigError, InvalidInputError
 from drake_collab.geometry.placement import PlacementBounds
 from drake_collab.geometry.transforms import rigid_transform
@@ -390,8 +391,10 @@ def parse_typed_yaml(text: str, schema: type[_Typed], *, source: str, what: str)
 def load_typed_yaml(path: str | os.PathLike[str], schema: type[_Typed], *, what: str) -> _Typed:
     """A YAML file read into the dataclass ``schema`` and validated; errors name the file."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such {what}")
+    reason = not_a_file(path)
+    if reason is not None:
+        raise ConfigError(f"{path}: no such {what}" if reason == "no such file" else
+                          f"{path}: not a readable {what}: {reason}")  # fmt: skip
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
