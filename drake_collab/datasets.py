@@ -7,13 +7,15 @@ in the toolkit's conventions (Z-up metres, seconds, quaternions (w, x, y, z)).
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 from drake_collab._paths import not_a_file
-from drake_collab.exceptions import DataFormatError, InvalidInputError
+from drake_collab.exceptions import DataFormatError, InvalidInputError, PlausibilityWarning
 from drake_collab.io.tabular import load_pose_csv
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.workspace.plausibility import check_recording
 
 __all__ = ["KTH_RATE_HZ", "KTH_ROLES", "KTH_SEGMENTS", "kth_handover"]
 
@@ -49,13 +51,27 @@ def _kth_pose(folder: Path, stem: str) -> Trajectory:
             "(<giver|taker>_<segment>_pose_saved.csv, baton_pose_saved.csv, Wrench_*_saved.csv)",
             path=folder,
         )
-    return load_pose_csv(
-        path,
-        rate_hz=KTH_RATE_HZ,
-        columns=("x", "y", "z", "q0", "q1", "q2", "q3"),
-        quaternion_order="xyzw",
-        length_units="m",
-    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlausibilityWarning)  # refused below instead
+        trajectory = load_pose_csv(
+            path,
+            rate_hz=KTH_RATE_HZ,
+            columns=("x", "y", "z", "q0", "q1", "q2", "q3"),
+            quaternion_order="xyzw",
+            length_units="m",
+        )
+    try:
+        # Every file of the dataset is in metres (its readme): one in millimetres is wrong.
+        check_recording(
+            trajectory.positions,
+            units="m",
+            what=path.name,
+            strict=True,
+            hint="the KTH Handovers@RPL files are in metres; convert this one",
+        )
+    except InvalidInputError as err:
+        raise DataFormatError(str(err), path=folder) from None
+    return trajectory
 
 
 def kth_handover(folder: str | os.PathLike[str], *, robot: str = "giver") -> CollaborativeDemo:

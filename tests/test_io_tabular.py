@@ -282,10 +282,14 @@ def test_pose_table_with_times_units_columns_and_occlusions(tmp_path):
     np.testing.assert_allclose(traj.times, [0, 0.01, 0.02, 0.03], atol=1e-12)
     np.testing.assert_allclose(traj.positions[:, 0], [0.10, 0.11, 0.12, 0.13])  # filled
     with pytest.raises(GapTooLongError, match="time between its valid samples"):
-        load_pose_csv(path, time_column="stamp", columns=("px", "py", "pz"), max_gap=0.015)
+        load_pose_csv(
+            path, time_column="stamp", columns=("px", "py", "pz"), max_gap=0.015, length_units="mm"
+        )
     with pytest.raises(DataFormatError, match="no column 'x' in the header"):
         load_pose_csv(path, rate_hz=100.0)
-    position_only = load_pose_csv(path, time_column="stamp", columns=("px", "py", "pz"))
+    position_only = load_pose_csv(
+        path, time_column="stamp", columns=("px", "py", "pz"), length_units="mm"
+    )
     assert not position_only.has_orientation
     with pytest.raises(InvalidInputError, match="unknown length unit 'feet'"):
         load_pose_csv(path, time_column="stamp", columns=("px", "py", "pz"), length_units="feet")

@@ -7,6 +7,7 @@ there is no import cycle, not even inside a function.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io as _io
 import os
@@ -14,7 +15,7 @@ import struct
 import warnings
 import zipfile
 import zlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -27,6 +28,7 @@ from drake_collab.exceptions import (
     DataFormatError,
     GapTooLongError,
     InvalidInputError,
+    PlausibilityWarning,
 )
 from drake_collab.motion.trajectory import GAP_FACTOR, TIME_TOL, Trajectory
 
@@ -94,8 +96,98 @@ def check_not_a_bad_link(path: PathLike) -> None:
         raise DataFormatError(reason, path=path)
 
 
+@contextlib.contextmanager
+def demo_checks_units() -> Iterator[None]:
+    """Within: a reader's own unit warning is silent (the demo loader checks the demo instead).
+
+    :func:`~drake_collab.io.load_demo` and ``load_demo_motive`` refuse a demo whose
+    hands do not move like a person's (``check_plausible``), or the caller says the
+    data are right; either way the reader's warning about the file would repeat it.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        yield
+
+
+def ends_with_line_break(path: PathLike) -> bool:
+    """Whether the file's last byte ends a line (True for an empty file)."""
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() == 0:
+            return True
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) in (b"\n", b"\r")
+
+
+def _decimals(number: str) -> int:
+    """Digits after the decimal point of a number's text (-1: no point)."""
+    mantissa = number.lower().split("e", 1)[0]
+    return len(mantissa.split(".", 1)[1]) if "." in mantissa else -1
+
+
+def _cut_number(cells: Sequence[str], earlier: Iterable[Sequence[str]], width: int) -> str | None:
+    """Why a whole last row (no line break after it) looks cut inside its last number, or None.
+
+    Its last cell is no number, or blank where the rows before have numbers, or
+    has fewer decimals than every number of its column in those rows (a writer
+    gives a column one format: Motive 6 decimals). A row with fewer cells than
+    the header is the readers' own error.
+    """
+    if len(cells) < width:
+        return None
+    j = width - 1
+    before = [row[j].strip() for row in earlier if len(row) > j and row[j].strip()]
+    if not before:
+        return None
+    got = cells[j].strip()
+    if not got:
+        return "its last cell is empty where the rows above hold numbers"
+    try:
+        float(got)
+    except ValueError:
+        return f"its last cell {got[:40]!r} is not a number"
+    fewest = min(_decimals(b) for b in before)
+    if _decimals(got) < fewest:
+        return (
+            f"its last number {got!r} has fewer decimals than every number of that column "
+            f"above ({fewest})"
+        )
+    return None
+
+
+# Rows before the last one compared with it (see check_last_row).
+CUT_ROW_CONTEXT = 50
+
+
+def check_last_row(
+    path: PathLike, row: tuple[int, Sequence[str]], earlier: Iterable[Sequence[str]], width: int
+) -> None:
+    """Refuse ``row``, the file's last, when the end of the file cut it inside a number.
+
+    A file that does not end with a line break may have been cut in the middle of
+    its last number (an interrupted export or copy): ``0.123456`` read as
+    ``0.12`` would be a silently wrong sample. As a short row is refused (the
+    readers' rule), so is such a row, naming it; a last row that looks whole
+    (its last number as long as the rows above) is read.
+    """
+    line, cells = row
+    reason = _cut_number(cells, earlier, width)
+    if reason is None or ends_with_line_break(path):
+        return
+    raise DataFormatError(
+        f"the file ends without a line break inside this row, which looks cut off ({reason}); "
+        "was the file cut off? Delete the row to read the rest",
+        path=path,
+        row=line,
+    )
+
+
 def read_csv_rows(path: PathLike) -> list[tuple[int, list[str]]]:
-    """(1-based line number, stripped cells) for every non-blank line of a CSV text file."""
+    """(1-based line number, stripped cells) for every non-blank line of a CSV text file.
+
+    A last line that the file's end cut inside a number is refused
+    (:func:`check_last_row`).
+    """
     path = Path(path)
     check_not_a_bad_link(path)
     try:
@@ -110,6 +202,10 @@ def read_csv_rows(path: PathLike) -> list[tuple[int, list[str]]]:
         raise DataFormatError("is a folder, not a CSV file", path=path) from None
     except (UnicodeDecodeError, csv.Error) as e:
         raise DataFormatError(f"not a readable CSV text file ({e})", path=path) from None
+    if len(rows) > 2:
+        width = len(rows[0][1])
+        earlier = [cells for _, cells in rows[max(1, len(rows) - 1 - CUT_ROW_CONTEXT) : -1]]
+        check_last_row(path, rows[-1], earlier, width)
     return rows
 
 
@@ -207,6 +303,19 @@ def unit_quaternions(
     keep = np.abs(direct - 1.0) <= 1e-14
     unit[keep] = q[keep]
     return unit
+
+
+def check_flag(value: object, name: str, *, allow_none: bool = False) -> bool | None:
+    """``value`` as a bool, refused unless it is True or False (or None when allowed).
+
+    ``y_up="yes"`` (or ``"no"``, which is truthy) would otherwise be taken as True.
+    """
+    if value is None and allow_none:
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    allowed = "True, False or None" if allow_none else "True or False"
+    raise InvalidInputError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
 
 
 def check_rate(
@@ -468,6 +577,7 @@ def numeric_array(value: np.ndarray, *, name: str, path: PathLike) -> np.ndarray
 
 def save_npz(path: PathLike, arrays: Mapping[str, np.ndarray], *, overwrite: bool = False) -> Path:
     """Write ``arrays`` as an NPZ at exactly ``path`` (atomically; no ``.npz`` appended)."""
+    overwrite = bool(check_flag(overwrite, "overwrite"))
 
     def write(tmp: Path) -> None:
         # Through a file object: np.savez would append ".npz" to a path that lacks it.
@@ -479,6 +589,7 @@ def save_npz(path: PathLike, arrays: Mapping[str, np.ndarray], *, overwrite: boo
 
 def write_text(path: PathLike, text: str, *, overwrite: bool = False) -> Path:
     """Write UTF-8 ``text`` at ``path`` atomically, refusing to replace a file unless told."""
+    overwrite = bool(check_flag(overwrite, "overwrite"))
 
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline="", encoding="utf-8") as f:

@@ -35,6 +35,7 @@ from drake_collab.io._common import (
     C_ZM,
     OnLongGap,
     PathLike,
+    check_flag,
     check_max_gap,
     check_not_a_bad_link,
     check_rate,
@@ -44,6 +45,7 @@ from drake_collab.io._common import (
     wanted_names,
 )
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.workspace.plausibility import check_recording
 
 __all__ = ["C3D_UNITS", "load_c3d"]
 
@@ -340,6 +342,20 @@ def _up_rotation(layout: _C3dLayout, y_up: bool | None, path: Path) -> np.ndarra
     return np.eye(3)
 
 
+def _check_unique(labels: list[str], wanted: Iterable[str], path: Path) -> None:
+    """Refuse a wanted label that two points share: one would shadow the other."""
+    wanted = set(wanted)
+    first: dict[str, int] = {}
+    for k, label in enumerate(labels):
+        if label in first and label in wanted:
+            raise DataFormatError(
+                f"two points are labelled {label!r} (points {first[label]} and {k} of "
+                "POINT:LABELS): which one is meant? Relabel one in the capture software",
+                path=path,
+            )
+        first.setdefault(label, k)
+
+
 def load_c3d(
     path: PathLike,
     markers: Iterable[str] | str | None = None,
@@ -372,6 +388,7 @@ def load_c3d(
     if path.is_dir():
         raise DataFormatError("is a folder, not a C3D file", path=path)
     max_gap = check_max_gap(max_gap)
+    y_up = check_flag(y_up, "y_up", allow_none=True)
     names = wanted_names(markers)
     policy = default_on_long_gap(on_long_gap, names)
     data = path.read_bytes()
@@ -401,6 +418,7 @@ def load_c3d(
                 f"markers: {name_list(labels, limit=60)}"
             )
         wanted = names
+    _check_unique(labels, wanted, path)
     R = _up_rotation(layout, y_up, path)
     xyz, invalid_points = _point_data(layout, data)  # (frames, points, 3), (frames, points)
     times = np.arange(layout.frames) / rate
@@ -416,6 +434,13 @@ def load_c3d(
             raise DataFormatError(f"marker {name!r} is never valid", path=path)
         p[invalid] = np.nan
         tracks[name] = (p, None)
+    if tracks:
+        check_recording(
+            np.vstack([p for p, _ in tracks.values()]),
+            units=units,
+            what=str(path),
+            hint="the file's POINT:UNITS may be wrong: scale the positions by that factor",
+        )
     return filled_tracks(
         tracks, times, rate_hz=rate, max_gap=max_gap, on_long_gap=policy, kind="marker", path=path
     )

@@ -22,7 +22,9 @@ from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     PathLike,
     check_different_bodies,
+    check_flag,
     check_not_a_bad_link,
+    demo_checks_units,
     looks_like_motive,
     sniff_first_line,
 )
@@ -74,6 +76,7 @@ def load_demo(
             person's in metres (wrong units?); pass False if the data are right.
     """
     path = Path(path)
+    check_flag(check_plausible, "check_plausible")
     suffix = path.suffix.lower()
     if suffix == ".npz":
         demo = load_demo_npz(path)
@@ -99,7 +102,8 @@ def load_demo(
         if human is None or robot is None:
             raise InvalidInputError(f"{path} is a C3D file: pass human= and robot= marker names")
         check_different_bodies(human, robot, what="marker")
-        markers = load_c3d(path, markers=[human, robot], max_gap=max_gap, on_long_gap="raise")
+        with demo_checks_units():
+            markers = load_c3d(path, markers=[human, robot], max_gap=max_gap, on_long_gap="raise")
         try:
             demo = CollaborativeDemo.aligned(
                 markers[human],

@@ -48,6 +48,7 @@ import csv
 import io as _io
 import math
 import warnings
+from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,16 +59,20 @@ from scipy.spatial.transform import Rotation
 from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     C_ZM,
+    CUT_ROW_CONTEXT,
     LEGACY_OPTITRACK_ROWS,
     LENGTH_UNITS,
     R_ZM,
     OnLongGap,
     PathLike,
     check_different_bodies,
+    check_flag,
+    check_last_row,
     check_max_gap,
     check_not_a_bad_link,
     check_rate,
     default_on_long_gap,
+    demo_checks_units,
     filled_track,
     filled_tracks,
     name_list,
@@ -78,7 +83,7 @@ from drake_collab.io._common import (
 )
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import TIME_TOL, Trajectory
-from drake_collab.workspace.plausibility import check_demo
+from drake_collab.workspace.plausibility import check_demo, check_recording
 
 __all__ = [
     "EULER_ORDERS",
@@ -335,6 +340,7 @@ def _read(
     warn_skipped: bool,
 ) -> MotiveTake:
     path = Path(path)
+    y_up = bool(check_flag(y_up, "y_up"))
     if rotation_type is not None and (
         not isinstance(rotation_type, str)
         or (rotation_type != "Quaternion" and rotation_type.upper() not in EULER_ORDERS)
@@ -360,12 +366,30 @@ def _read(
     for arr in (take.frames, take.times, take.lines):
         if arr is not None:
             arr.setflags(write=False)
+    _check_units(take, length_units)
     if take.skipped and warn_skipped:
         reasons = "; ".join(f"{name!r}: {why}" for name, why in take.skipped.items())
         warnings.warn(
             f"{path}: skipped {len(take.skipped)} bodies: {reasons}", UserWarning, stacklevel=2
         )
     return take
+
+
+def _check_units(take: MotiveTake, length_units: str | None) -> None:
+    """Warn when the whole take, in metres, is kilometres or millimetres across (wrong unit)."""
+    tables = [v[:, :3] for v in take.six_dof.values()]
+    for kind in MARKER_KINDS:
+        tables += list(take.marker_table(kind).values())
+    if not tables:
+        return
+    units = length_units if length_units is not None else take.header.get("Length Units", "?")
+    check_recording(
+        np.vstack(tables),
+        units=units,
+        what=str(take.path),
+        hint="pass length_units='Millimeters' (or 'Meters', 'Centimeters') if the file's "
+        "Length Units label is wrong",
+    )
 
 
 def _is_column_row(cells: list[str]) -> bool:
@@ -529,13 +553,22 @@ def _parse_take(
             raise DataFormatError(f"duplicate column {column_names[-1]!r}", path=path, row=col_line)
         cols[(cat, axis)] = j
 
-    # Stream the data: a long take has millions of cells.
+    # Stream the data: a long take has millions of cells. Each row is parsed when
+    # the next one arrives: the last one may be cut off (see check_last_row).
     data_rows, lines = [], []
+    recent: deque[list[str]] = deque(maxlen=CUT_ROW_CONTEXT)
+    pending: tuple[int, list[str]] | None = None
     for cells in reader:
         if any(c.strip() for c in cells):
-            line = reader.line_num  # type: ignore[attr-defined]
-            data_rows.append(_data_row(cells, width, line, column_names, path))
-            lines.append(line)
+            if pending is not None:
+                data_rows.append(_data_row(pending[1], width, pending[0], column_names, path))
+                lines.append(pending[0])
+                recent.append(pending[1])
+            pending = (reader.line_num, cells)  # type: ignore[attr-defined]
+    if pending is not None:
+        check_last_row(path, pending, recent, width)
+        data_rows.append(_data_row(pending[1], width, pending[0], column_names, path))
+        lines.append(pending[0])
     if not data_rows:
         raise DataFormatError("no data rows after the header", path=path)
     values = np.array(data_rows, dtype=float)
@@ -784,7 +817,7 @@ def plausible_demo(
     demo: CollaborativeDemo, *, path: Path, units: str, check_plausible: bool
 ) -> None:
     """Refuse a demo whose hands do not move like a person's in metres (wrong file units?)."""
-    if not check_plausible:
+    if not check_flag(check_plausible, "check_plausible"):
         return
     hint = (
         f"the file says its lengths are in {units}: pass length_units= if that label is "
@@ -825,7 +858,11 @@ def load_demo_motive(
     The demo spans the frames where both bodies are tracked (after gap filling).
     """
     check_different_bodies(human, robot, what="body")
-    take = read_motive_csv(path, length_units=length_units, y_up=y_up, rotation_type=rotation_type)
+    check_flag(check_plausible, "check_plausible")
+    with demo_checks_units():
+        take = read_motive_csv(
+            path, length_units=length_units, y_up=y_up, rotation_type=rotation_type
+        )
     max_gap = check_max_gap(max_gap)
     missing = [n for n in (human, robot) if n not in take.six_dof and n not in take.markers]
     missing = [n for n in missing if n not in take.skipped]

@@ -51,6 +51,7 @@ from drake_collab.io._common import (
 )
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.workspace.plausibility import check_recording
 
 __all__ = [
     "load_demo_csv",
@@ -531,6 +532,12 @@ def load_pose_csv(
         assert rate is not None
         times = np.arange(len(body)) / rate
     positions = values[:, :3] * scale
+    check_recording(
+        positions,
+        units=length_units,
+        what=str(path),
+        hint="pass length_units= with the unit the file holds (m, cm or mm)",
+    )
     quaternions = None
     if len(wanted) == 7:
         q = values[:, 3:7]

@@ -19,7 +19,12 @@ The limits, all in metres (cell frame W or demonstration frame D, z up):
 * the workspace cloud and the demonstration on one scale: their characteristic
   lengths (see :func:`characteristic_length`) within a factor
   :data:`MAX_SCALE_RATIO` (20) of each other — millimetres against metres is
-  a factor 1000, centimetres 100, inches 39.
+  a factor 1000, centimetres 100, inches 39;
+* a whole recording as a file reader converted it (every body and marker
+  together): its characteristic length within :data:`RECORDING_LENGTH_RANGE`
+  (5 mm … 20 m) — a take in millimetres read as metres spans kilometres, one in
+  metres read as millimetres a few millimetres (:func:`check_recording`, which
+  names the factor that would fix it).
 """
 
 from __future__ import annotations
@@ -35,11 +40,13 @@ from drake_collab.exceptions import InvalidInputError, PlausibilityWarning
 __all__ = [
     "DEMO_EXTENT_RANGE",
     "MAX_SCALE_RATIO",
+    "RECORDING_LENGTH_RANGE",
     "WORKSPACE_EXTENT_RANGE",
     "WRIST_HEIGHT_RANGE",
     "PlausibilityWarning",
     "characteristic_length",
     "check_demo",
+    "check_recording",
     "check_scale",
     "check_workspace_points",
 ]
@@ -48,6 +55,9 @@ WRIST_HEIGHT_RANGE = (-0.5, 2.5)
 DEMO_EXTENT_RANGE = (0.01, 5.0)
 WORKSPACE_EXTENT_RANGE = (0.01, 20.0)
 MAX_SCALE_RATIO = 20.0
+RECORDING_LENGTH_RANGE = (0.005, 20.0)
+# Metres per unit of the units a recording may be in, to name the factor that fixes one.
+_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 
 _AXES = "xyz"
 _DEFAULT_HINT = "pass check_plausible=False if the data really are like this"
@@ -112,9 +122,18 @@ def characteristic_length(workspace: Any) -> float:
         rms = float(np.sqrt(mean @ mean + np.trace(total)))
         return max(extent, rms)
     points = _positions("workspace points", workspace, width=(2, 3))
-    extent = float(np.max(np.ptp(points, axis=0)))
-    rms = float(np.sqrt(np.mean(np.sum(points * points, axis=1))))
-    return max(extent, rms)
+    return _length_of(points)
+
+
+def _length_of(points: np.ndarray) -> float:
+    """max(extent, RMS norm) [m] of finite points (N, d), without overflow (1e200 m stays 1e200)."""
+    biggest = float(np.max(np.abs(points))) if points.size else 0.0
+    if biggest == 0.0:
+        return 0.0
+    scaled = points / biggest
+    extent = float(np.max(np.ptp(scaled, axis=0)))
+    rms = float(np.sqrt(np.mean(np.sum(scaled * scaled, axis=1))))
+    return biggest * max(extent, rms)
 
 
 def check_workspace_points(
@@ -211,14 +230,73 @@ def check_scale(
     length_ws = characteristic_length(workspace)
     length_demo = characteristic_length(_demo_positions(demo))
     problems = []
-    if length_demo <= 0.0 or length_ws <= 0.0:
-        ratio = np.inf
-    else:
-        ratio = length_ws / length_demo
-    if not (1.0 / max_ratio <= ratio <= max_ratio):
+    small, large = sorted((length_ws, length_demo))
+    # The factor between them; inf when one is 0 or their ratio overflows (1e200 m).
+    with np.errstate(over="ignore", divide="ignore"):
+        factor = float(np.float64(large) / np.float64(small)) if small > 0 else np.inf
+    if not factor <= max_ratio:
         problems.append(
-            f"the workspace's characteristic length is {length_ws:.4g} and the "
-            f"demonstration's {length_demo:.4g}, a factor {max(ratio, 1.0 / ratio):.3g} "
+            f"the workspace's characteristic length is {length_ws:.4g} m and the "
+            f"demonstration's {length_demo:.4g} m, a factor {factor:.3g} "
             f"apart (more than {max_ratio:g}): are both in metres?"
         )
     return _report(problems, what="workspace and demonstration scales", strict=strict, hint=hint)
+
+
+def check_recording(
+    positions: npt.ArrayLike,
+    *,
+    units: str,
+    what: str = "recording",
+    strict: bool = False,
+    hint: str = "",
+) -> list[str]:
+    """Check that a recording's positions, in metres from ``units``, have a person's scale.
+
+    Args:
+        positions: (N, 3) positions [m] after the reader's unit conversion, every
+            body and marker of the file together; NaN rows (occlusions) are ignored.
+        units: the unit the file declared (``"m"``, ``"cm"``, ``"mm"``, or its own
+            spelling such as Motive's ``"Millimeters"``), for the message.
+        what: the recording's name in the message (a file name, say).
+        strict: raise :class:`InvalidInputError` instead of warning.
+        hint: ends the message: how to give the right unit.
+
+    The characteristic length (:func:`characteristic_length`: the larger of the
+    extent and the RMS distance from the origin) must lie in
+    :data:`RECORDING_LENGTH_RANGE` (5 mm … 20 m). Outside it, the message
+    names the length and the factor to the nearest plausible unit (0.001:
+    millimetres read as metres; 1000: metres read as millimetres). Returns the
+    problems found (at most one).
+    """
+    arr = np.asarray(positions, dtype=float).reshape(-1, 3)
+    arr = arr[np.all(np.isfinite(arr), axis=1)]
+    if len(arr) == 0:
+        return []
+    length = _length_of(arr)
+    lo, hi = RECORDING_LENGTH_RANGE
+    if lo <= length <= hi:
+        return []
+    if length > hi:
+        said = f"spans {length:.4g} m"
+        limit = f"more than any capture volume ({hi:g} m)"
+    else:
+        said = f"spans only {length * 1e3:.3g} mm"
+        limit = f"less than a person's hand moves ({lo * 1e3:g} mm)"
+    problem = f"read as {units!r}, it {said}, {limit}"
+    factor = _fixing_factor(length)
+    if factor is not None:
+        problem += f"; a factor {factor:g} would make it {length * factor:.3g} m"
+    return _report([problem], what=what, strict=strict, hint=hint or _DEFAULT_HINT)
+
+
+def _fixing_factor(length: float) -> float | None:
+    """The ratio of two units (m, cm, mm) that brings ``length`` [m] nearest 1 m, if plausible."""
+    if not (np.isfinite(length) and length > 0):
+        return None
+    lo, hi = RECORDING_LENGTH_RANGE
+    ratios = {a / b for a in _UNITS.values() for b in _UNITS.values() if a != b}
+    plausible = [r for r in ratios if lo <= length * r <= hi]
+    if not plausible:
+        return None
+    return min(plausible, key=lambda r: abs(np.log(length * r)))
