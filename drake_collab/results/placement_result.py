@@ -32,6 +32,10 @@ from drake_collab.motion.trajectory import Trajectory
 __all__ = ["PlacementResult", "VelocityCheck"]
 
 _FORMAT = "drake_collab.PlacementResult/1"
+# |q| [rad, or m for a prismatic joint] beyond this in a file is damage, not a posture.
+MAX_JOINT_VALUE = 100.0
+# A placed demonstration's coordinate [m] beyond this in a file is damage.
+MAX_POSITION = 1000.0
 _TERMS = ("total", "accuracy", "orientation", "human", "joints", "workspace")
 # Terms added later; files without them load with 0.
 _OPTIONAL_TERMS = tuple(t for t in COST_TERMS if t not in _TERMS)
@@ -365,6 +369,13 @@ class PlacementResult:
         joint_names = fields_.strings("joint_names")
         n = len(joint_names)
         q = reader.array("q", shape=(n_frames, n), finite=True)
+        if np.any(np.abs(q) > MAX_JOINT_VALUE):
+            frame, joint = (int(i[0]) for i in np.nonzero(np.abs(q) > MAX_JOINT_VALUE))
+            raise DataFormatError(
+                f"entry 'q': frame {frame}, joint {joint} is {q[frame, joint]:g} rad; no joint "
+                f"turns (or slides) beyond ±{MAX_JOINT_VALUE:g} rad (m)",
+                path=path,
+            )
         lower = reader.array("lower_limits", shape=(n,))
         upper = reader.array("upper_limits", shape=(n,))
         if np.any(np.isnan(lower)) or np.any(np.isnan(upper)) or np.any(lower > upper):
@@ -378,13 +389,36 @@ class PlacementResult:
         if np.any(position_error < 0):
             raise DataFormatError("entry 'position_error' must be >= 0 [m]", path=path)
         orientation_error = reader.array("orientation_error", shape=(n_frames,))
+        # NaN: position-only targets; never infinite or negative.
+        if np.any(np.isinf(orientation_error)) or np.any(orientation_error < 0):
+            raise DataFormatError(
+                "entry 'orientation_error' must be >= 0 and finite [rad] (NaN: not measured)",
+                path=path,
+            )
         reachable = reader.array("reachable", shape=(n_frames,), kind="b")
         clearances = {
             name: reader.array(name, shape=(n_frames,)) if name in arrays else None
             for name in ("clearance", "human_clearance")
         }
+        for name, values in clearances.items():
+            # +inf: nothing to be near in that frame; NaN or -inf is damage.
+            if values is not None and not np.all(np.isfinite(values) | (values == np.inf)):
+                raise DataFormatError(
+                    f"entry '{name}' holds NaN or -inf values [m] (first at frame "
+                    f"{int(np.flatnonzero(~(np.isfinite(values) | (values == np.inf)))[0])})",
+                    path=path,
+                )
         parts = {}
         for part_name in ("human", "robot"):
+            positions = reader.array(f"{part_name}_p", ndim=2, finite=True)
+            if np.any(np.abs(positions) > MAX_POSITION):
+                row = int(np.flatnonzero(np.any(np.abs(positions) > MAX_POSITION, axis=1))[0])
+                raise DataFormatError(
+                    f"entry '{part_name}_p': frame {row} is at "
+                    f"[{', '.join(f'{v:g}' for v in positions[row])}] m, beyond ±{MAX_POSITION:g} "
+                    "m of the robot",
+                    path=path,
+                )
             try:
                 parts[part_name] = Trajectory(
                     reader.array(f"{part_name}_t", ndim=1),
