@@ -16,7 +16,7 @@ import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
-from drake_collab.drake.robot import Robot
+from drake_collab.drake.robot import Robot, check_robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
 from drake_collab.geometry.transforms import rigid_transform
 
@@ -119,6 +119,7 @@ class KinematicChain:
                 the chain read does not reproduce the plant's forward kinematics
                 (e.g. a joint whose parent body is outboard of its child).
         """
+        robot = check_robot(robot)
         plant, context = robot.plant, robot.plant.CreateDefaultContext()
         context.SetTimeStateAndParametersFrom(robot.context)
         joints = list(robot.joints)

@@ -38,7 +38,7 @@ from drake_collab.drake.clearance import (
     partner_geometry,
 )
 from drake_collab.drake.ik import TrajectoryIkResult, margin_limits, solve_trajectory_ik
-from drake_collab.drake.robot import Robot, load_robot
+from drake_collab.drake.robot import Robot, check_robot, load_robot
 from drake_collab.exceptions import (
     ConfigError,
     InvalidInputError,
@@ -193,7 +193,7 @@ class PlacementCost:
         if not isinstance(demo, CollaborativeDemo):
             raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
         check_workspace_model(workspace_model)
-        self.robot = robot
+        self.robot = robot = check_robot(robot)
         self.demo = demo
         self.workspace_model = workspace_model
         self.weights = (weights or CostWeights()).validate()

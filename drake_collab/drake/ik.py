@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 
-from drake_collab.drake.robot import Robot
+from drake_collab.drake.robot import Robot, check_robot
 from drake_collab.exceptions import ConfigError, InvalidInputError
 from drake_collab.geometry.rotations import rotation_angle
 from drake_collab.geometry.transforms import rigid_transform
@@ -149,7 +149,7 @@ class _FrameSolver:
     """Builds and solves one frame's ``InverseKinematics`` program."""
 
     def __init__(self, robot: Robot, config: IkConfig, tool_offset: RigidTransform | None = None):
-        self.robot = robot
+        self.robot = robot = check_robot(robot)
         self.config = config
         # X_EH: the controlled frame H, fixed in the end-effector frame E.
         self.X_EH = RigidTransform() if tool_offset is None else rigid_transform(tool_offset)

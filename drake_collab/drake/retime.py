@@ -21,8 +21,10 @@ accelerations no arm has. Two steps turn them into a motion a robot can run:
    cannot. Toppra has no bound on ṡ itself, so the path handed to it carries
    one more coordinate equal to s, with velocity limit 1 (a virtual joint;
    Toppra then runs on a plant of independent prismatic joints, since only
-   joint limits are involved). The answer is checked by sampling its
-   derivatives (1 kHz by default); where Toppra's grid lets a limit be
+   joint limits are involved). The answer is checked at the exact extremes
+   of its speeds and accelerations (q(t) is a polynomial between breaks: the
+   ends of each piece and the real roots of its derivative, not samples on a
+   grid, which miss peaks between them); where Toppra's grid lets a limit be
    exceeded between grid points, the limits handed to it are tightened by the
    measured excess and it is solved again.
 
@@ -58,7 +60,7 @@ from scipy.linalg import cholesky_banded
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
-from drake_collab.drake.robot import Robot
+from drake_collab.drake.robot import Robot, check_robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
 from drake_collab.motion.trajectory import Trajectory
 
@@ -99,6 +101,8 @@ DEFAULT_ACCELERATION_LIMITS: dict[str, tuple[float, ...]] = {
 CHECK_RATE = 1000.0
 # Relative excess over a limit that the sampled check accepts.
 LIMIT_SLACK = 1e-6
+# Toppra's extra grid point before each break of the path, as a fraction of the segment.
+BREAK_OFFSET = 3e-4
 # Two times closer than this [s] are the same instant.
 _TIME_TOL = 1e-9
 # The smoothing aims at this fraction of the tolerances, so that FK measured
@@ -132,6 +136,8 @@ def acceleration_limits_for(
     of a shipped model (:data:`DEFAULT_ACCELERATION_LIMITS`, by ``robot.name``).
     A user's plant with none of these raises :class:`RobotModelError`.
     """
+    if not hasattr(robot, "num_joints"):  # anything with the Robot's attributes will do
+        check_robot(robot)
     n = robot.num_joints
     if acceleration_limits is not None:
         return _positive_limits(acceleration_limits, n, "acceleration_limits", "rad/s²")
@@ -267,7 +273,7 @@ def fk_errors(
 
 def _joint_matrix(q: npt.ArrayLike, robot: Robot) -> np.ndarray:
     q = np.asarray(q, dtype=float)
-    n = robot.num_joints
+    n = check_robot(robot).num_joints
     if q.ndim != 2 or q.shape[1] != n:
         raise InvalidInputError(
             f"q must have shape (N, {n}) [rad], one row per frame and one column per joint "
@@ -633,9 +639,16 @@ class Retiming:
         human: the partner's placed part re-sampled on the new time base at its
             own sample rate (position at new time t = the original at
             time_map(t)), or None.
-        velocity_ratio, acceleration_ratio: (n,) max over the check samples of
-            |q̇_j| / limit_j and |q̈_j| / limit_j (<= 1).
-        check_rate: rate [Hz] of those check samples.
+        velocity_ratio, acceleration_ratio: (n,) the largest |q̇_j| / limit_j and
+            |q̈_j| / limit_j over the whole motion (<= 1): exact extremes of the
+            piecewise polynomials (see ``exact_check``).
+        check_rate: rate [Hz] of the grid the time map is inverted on (and of the
+            check samples when the check is not exact).
+        peak_velocity_times, peak_acceleration_times: (n,) new times [s] at which
+            each joint's speed and acceleration are largest.
+        exact_check: the ratios are the exact extremes (a PiecewisePolynomial
+            path: the ends of every polynomial piece and the real roots of its
+            derivative), not the maxima over samples at ``check_rate``.
     """
 
     q: DrakeTrajectory
@@ -651,6 +664,9 @@ class Retiming:
     velocity_ratio: np.ndarray
     acceleration_ratio: np.ndarray
     check_rate: float
+    peak_velocity_times: np.ndarray | None = None
+    peak_acceleration_times: np.ndarray | None = None
+    exact_check: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -660,7 +676,11 @@ class Retiming:
             "frame_times",
             "velocity_ratio",
             "acceleration_ratio",
+            "peak_velocity_times",
+            "peak_acceleration_times",
         ):
+            if getattr(self, name) is None:
+                continue
             array = np.array(getattr(self, name), dtype=float)
             array.setflags(write=False)
             object.__setattr__(self, name, array)
@@ -826,12 +846,34 @@ def _grid(augmented: DrakeTrajectory, path: DrakeTrajectory, grid_step: float) -
     options.min_points = 2
     points = np.asarray(Toppra.CalcGridPoints(augmented, options), dtype=float)
     if isinstance(path, PiecewisePolynomial):
-        points = np.concatenate([points, np.asarray(path.get_segment_times(), dtype=float)])
+        breaks = np.asarray(path.get_segment_times(), dtype=float)
+        points = np.concatenate([points, breaks, _before_jumps(path, breaks)])
     points = np.unique(points)
     start, end = path.start_time(), path.end_time()
     points = points[(points > start + 1e-9) & (points < end - 1e-9)]
     keep = np.concatenate([[True], np.diff(points) > 1e-9])
     return np.concatenate([[start], points[keep], [end]])
+
+
+def _before_jumps(path: PiecewisePolynomial, breaks: np.ndarray) -> np.ndarray:
+    """A point just left of every break where the path's q'' jumps (a C¹ spline's breaks).
+
+    Toppra holds the limits at a grid point with the path's derivatives right of
+    it; where q'' jumps, the left-hand value needs a grid point of its own, else
+    the acceleration exceeds its limit there (and tightening all limits to make
+    up for it slows the whole motion). A C² path (the smoothing spline) needs
+    none: grid points this close together can make Toppra's problem fail.
+    """
+    interior = breaks[1:-1]
+    if len(interior) == 0:
+        return interior
+    lengths = np.diff(breaks)[:-1]
+    second = path.MakeDerivative(2)
+    right = _values(second, interior)  # at a break Drake evaluates the segment starting there
+    left = _values(second, interior - 1e-9 * lengths)  # the previous one, a hair inside
+    scale = max(float(np.max(np.abs(right))), float(np.max(np.abs(left))), 1e-12)
+    jumps = np.max(np.abs(right - left), axis=0) > 1e-6 * scale
+    return interior[jumps] - BREAK_OFFSET * lengths[jumps]
 
 
 def _invert_time_map(time_map: DrakeTrajectory, s: np.ndarray, t_grid: np.ndarray) -> np.ndarray:
@@ -870,6 +912,150 @@ def _human_on_new_clock(
     s = np.clip(s, human.times[0], human.times[-1])
     placed = human.resample_at(s)
     return Trajectory(t_new, placed.positions, placed.quaternions)
+
+
+# ------------------------------------------------------- exact peaks
+def _polymul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise product of polynomials (ascending coefficients, last axis)."""
+    out = np.zeros(
+        (*np.broadcast_shapes(a.shape[:-1], b.shape[:-1]), a.shape[-1] + b.shape[-1] - 1)
+    )
+    for i in range(a.shape[-1]):
+        out[..., i : i + b.shape[-1]] += a[..., i : i + 1] * b
+    return out
+
+
+def _polyder(c: np.ndarray) -> np.ndarray:
+    """Row-wise derivative (ascending coefficients, last axis)."""
+    if c.shape[-1] == 1:
+        return np.zeros_like(c)
+    return c[..., 1:] * np.arange(1, c.shape[-1])
+
+
+def _polyval(c: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """c (P, r) at points u (P, m), row by row (Horner)."""
+    out = np.zeros(u.shape)
+    for k in range(c.shape[-1] - 1, -1, -1):
+        out = out * u + c[:, k : k + 1]
+    return out
+
+
+def _critical_points(c: np.ndarray) -> np.ndarray:
+    """(P, r + 1) points of [-1, 1] per row: both ends and the (real parts of the) roots of c.
+
+    c: (P, r + 1) ascending coefficients of polynomials in u on [-1, 1]. Roots
+    are the eigenvalues of the companion matrix of each polynomial, trimmed to
+    its real degree (leading coefficients below 1e-12 of its largest dropped).
+    A root slightly complex by rounding counts by its real part; points that are
+    no root only add values the polynomial's antiderivative really takes, so
+    the maximum over these points is never above the true one.
+    """
+    P, width = c.shape
+    points = np.full((P, width + 1), np.nan)
+    points[:, 0], points[:, 1] = -1.0, 1.0
+    scale = np.max(np.abs(c), axis=1, keepdims=True)
+    significant = np.abs(c) > 1e-12 * np.where(scale > 0, scale, 1.0)
+    degree = np.where(
+        significant.any(axis=1), width - 1 - np.argmax(significant[:, ::-1], axis=1), 0
+    )
+    for d in np.unique(degree):
+        if d < 1:
+            continue
+        rows = np.flatnonzero(degree == d)
+        monic = c[rows, :d] / c[rows, d : d + 1]
+        companion = np.zeros((len(rows), d, d))
+        companion[:, np.arange(1, d), np.arange(d - 1)] = 1.0
+        companion[:, :, -1] = -monic
+        roots = np.linalg.eigvals(companion)
+        real = np.where(np.abs(roots.imag) <= 1e-6, roots.real, np.nan)
+        real = np.where((real > -1.0) & (real < 1.0), real, np.nan)
+        points[rows, 2 : 2 + d] = real
+    return points
+
+
+@dataclass(frozen=True)
+class _Peaks:
+    """max |q̇_j| [rad/s] and max |q̈_j| [rad/s²] of a retimed path, and when [s]."""
+
+    velocity: np.ndarray
+    velocity_time: np.ndarray
+    acceleration: np.ndarray
+    acceleration_time: np.ndarray
+
+
+def _exact_peaks(path: DrakeTrajectory, time_map: DrakeTrajectory) -> _Peaks | None:
+    """The exact extremes of q̇ and q̈ of q(t) = path(time_map(t)), or None if not polynomials.
+
+    Both are piecewise polynomials (the path cubic in s, Toppra's time map
+    quadratic in t): on each interval between the time map's breaks and the
+    times the path's breaks are reached, q(t) is one polynomial (degree 6). Its
+    velocity's extremes lie at the interval's ends and at the real roots of its
+    acceleration there; its acceleration's at the ends and the roots of its jerk.
+    Both one-sided values at every break are taken, so a jump of q̈ at a break
+    (a spline's kink, a grid point of Toppra's) is seen whole — between the
+    samples of a grid it can be missed.
+    """
+    if not (isinstance(path, PiecewisePolynomial) and isinstance(time_map, PiecewisePolynomial)):
+        return None
+    T = np.asarray(time_map.get_segment_times(), dtype=float)
+    S = np.asarray(path.get_segment_times(), dtype=float)
+    deg_s = max(time_map.getSegmentPolynomialDegree(i) for i in range(len(T) - 1))
+    deg_p = max(path.getSegmentPolynomialDegree(k) for k in range(len(S) - 1))
+    s_T = _values(time_map, T)[0]
+    crossed = S[1:-1][(S[1:-1] > s_T[0]) & (S[1:-1] < s_T[-1])]
+    ends = np.unique(np.concatenate([T, _invert_time_map(time_map, crossed, T)]))
+    ends = ends[np.concatenate([np.diff(ends) > 1e-12, [True]])]
+    ends[-1] = T[-1]
+    mid, half = 0.5 * (ends[:-1] + ends[1:]), 0.5 * np.diff(ends)
+    # s(t) near each midpoint, in u = (t − mid) / half: exact Taylor coefficients.
+    sigma = np.column_stack(
+        [
+            _values(time_map.MakeDerivative(a) if a else time_map, mid)[0]
+            * half**a
+            / math.factorial(a)
+            for a in range(deg_s + 1)
+        ]
+    )
+    center = sigma[:, 0]
+    pi = np.stack(
+        [
+            _values(path.MakeDerivative(b) if b else path, center).T / math.factorial(b)
+            for b in range(deg_p + 1)
+        ],
+        axis=-1,
+    )  # (J, n, deg_p + 1): q(s) around s = center
+    delta = sigma.copy()
+    delta[:, 0] = 0.0  # s − center
+    J, n = pi.shape[:2]
+    Q = np.zeros((J, n, deg_p * deg_s + 1))
+    power = np.ones((J, 1))
+    for b in range(deg_p + 1):
+        Q[:, :, : power.shape[1]] += pi[:, :, b : b + 1] * power[:, None, :]
+        power = _polymul(power, delta)
+    rows = Q.reshape(J * n, -1)
+    d1, d2 = _polyder(rows), _polyder(_polyder(rows))
+    d3 = _polyder(d2)
+    h = np.repeat(half, n)[:, None]
+    peaks = []
+    for values, slope, power_h in ((d1, d2, 1), (d2, d3, 2)):
+        u = _critical_points(slope)
+        magnitude = np.abs(_polyval(values, np.nan_to_num(u)) / h**power_h)
+        magnitude = np.where(np.isnan(u), -np.inf, magnitude).reshape(J, n, -1)
+        at = np.argmax(magnitude.max(axis=2), axis=0)  # interval of each joint's peak
+        best = magnitude[at, np.arange(n)]
+        k = np.argmax(best, axis=1)
+        u_best = u.reshape(J, n, -1)[at, np.arange(n), k]
+        peaks.append((best[np.arange(n), k], mid[at] + half[at] * u_best))
+    (v, tv), (a, ta) = peaks
+    return _Peaks(velocity=v, velocity_time=tv, acceleration=a, acceleration_time=ta)
+
+
+def _sampled_peaks(trajectory: DrakeTrajectory, t: np.ndarray) -> _Peaks:
+    """Peaks of q̇ and q̈ over the samples t [s] (for a path that is not a PiecewisePolynomial)."""
+    _, qd, qdd = _evaluate(trajectory, t)
+    iv, ia = np.argmax(np.abs(qd), axis=0), np.argmax(np.abs(qdd), axis=0)
+    cols = np.arange(qd.shape[1])
+    return _Peaks(np.abs(qd[iv, cols]), t[iv], np.abs(qdd[ia, cols]), t[ia])
 
 
 def retime(
@@ -959,9 +1145,12 @@ def retime(
             )
         q_new = PathParameterizedTrajectory(path, time_map)
         t_check = _uniform_times(time_map.start_time(), time_map.end_time(), check_rate)
-        _, qd, qdd = _evaluate(q_new, t_check)
-        ratio_v = np.abs(qd).max(axis=0) / velocity_limits
-        ratio_a = np.abs(qdd).max(axis=0) / acceleration_limits
+        peaks = _exact_peaks(path, time_map)
+        exact = peaks is not None
+        if peaks is None:
+            peaks = _sampled_peaks(q_new, t_check)
+        ratio_v = peaks.velocity / velocity_limits
+        ratio_a = peaks.acceleration / acceleration_limits
         if np.all(ratio_v <= 1 + LIMIT_SLACK) and np.all(ratio_a <= 1 + LIMIT_SLACK):
             break
         # Toppra holds the limits at its grid points only: tighten by the excess.
@@ -990,6 +1179,9 @@ def retime(
         velocity_ratio=ratio_v,
         acceleration_ratio=ratio_a,
         check_rate=float(check_rate),
+        peak_velocity_times=peaks.velocity_time,
+        peak_acceleration_times=peaks.acceleration_time,
+        exact_check=exact,
     )
 
 

@@ -62,6 +62,7 @@ from drake_collab.schema.robot_source import (
 __all__ = [
     "Robot",
     "add_robot_model",
+    "check_robot",
     "load_robot",
     "models_path",
     "register_package",
@@ -584,6 +585,31 @@ class Robot:
             f"Robot({self.name!r}, {self.num_joints} joints, "
             f"end effector '{self.end_effector_frame.name()}')"
         )
+
+
+def check_robot(value: object, what: str = "robot") -> Robot:
+    """``value`` if it is a :class:`Robot`; else an error that says how to get one.
+
+    A robot's name (``"iiwa14"``) or a ``MultibodyPlant`` is a common slip where
+    a :class:`Robot` is needed: the message names :func:`load_robot` or
+    :meth:`Robot.from_plant`.
+    """
+    if isinstance(value, Robot):
+        return value
+    if isinstance(value, (str, Path)):
+        kind = "name" if isinstance(value, str) else "path"
+        raise InvalidInputError(
+            f"{what} must be a Robot, got the {kind} {str(value)!r}: load it with "
+            f"load_robot({str(value)!r})"
+        )
+    if isinstance(value, MultibodyPlant):
+        raise InvalidInputError(
+            f"{what} must be a Robot, got a MultibodyPlant: wrap it with "
+            "Robot.from_plant(plant, end_effector_frame=...)"
+        )
+    raise InvalidInputError(
+        f"{what} must be a Robot (from load_robot or Robot.from_plant), got {type(value).__name__}"
+    )
 
 
 # --------------------------------------------------------------------------- loading

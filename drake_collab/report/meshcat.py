@@ -63,7 +63,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram
 
 from drake_collab._files import atomic_write
-from drake_collab.drake.robot import Robot
+from drake_collab.drake.robot import Robot, check_robot
 from drake_collab.exceptions import InvalidInputError, NotFittedError, RobotModelError
 from drake_collab.geometry.placement import Placement
 from drake_collab.schema.cell import Cell
@@ -360,8 +360,7 @@ def show_result(
         A :class:`ResultScene` with the visualizer, its context and what was drawn.
     """
     _check_meshcat(meshcat)
-    if not isinstance(robot, Robot):
-        raise InvalidInputError(f"robot must be a drake_collab Robot, got {type(robot).__name__}")
+    robot = check_robot(robot)
     if robot.scene_graph is None:
         raise RobotModelError(
             f"robot '{robot.name}' has no SceneGraph to draw: load it with load_robot(), or "

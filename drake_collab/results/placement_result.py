@@ -148,7 +148,7 @@ class PlacementResult:
                 robot built in code).
         """
         from drake_collab.drake.retime import smooth_and_retime
-        from drake_collab.drake.robot import load_robot
+        from drake_collab.drake.robot import check_robot, load_robot
 
         if robot is None:
             if self.scenario is None or self.scenario.robot is None:
@@ -156,6 +156,7 @@ class PlacementResult:
                     "this result names no robot that can be rebuilt: pass robot="
                 )
             robot = load_robot(self.scenario.robot)
+        robot = check_robot(robot)
         if list(robot.joint_names) != list(self.joint_names):
             raise InvalidInputError(
                 f"robot '{robot.name}' has joints {robot.joint_names}, the result "

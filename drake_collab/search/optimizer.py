@@ -33,7 +33,7 @@ from drake_collab.cost.breakdown import CostBreakdown, check_finite, sum_breakdo
 from drake_collab.cost.placement_cost import PlacementCost, check_workspace_model
 from drake_collab.cost.summed import SummedCost
 from drake_collab.drake.clearance import cell_clearance, exempt_link_frames, human_clearance
-from drake_collab.drake.robot import Robot, load_robot
+from drake_collab.drake.robot import Robot, check_robot, load_robot
 from drake_collab.exceptions import (
     ConfigError,
     DrakeCollabError,
@@ -728,7 +728,7 @@ def optimize_placement(
             )
         robot = load_robot(scenario.robot)
     elif not isinstance(robot, Robot):
-        raise InvalidInputError(f"robot must be a drake_collab.Robot, got {type(robot).__name__}")
+        check_robot(robot)  # says how to get one
     else:
         scenario.robot = getattr(robot, "source", None)
     if scenario.method == "paper" and scenario.ik.joint_margin != 0:
