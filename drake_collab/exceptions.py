@@ -28,6 +28,28 @@ __all__ = [
 ]
 
 
+def shown(value: object) -> str:
+    """``repr(value)`` for messages, with numbers as a user writes them (0.2, not np.float64(0.2)).
+
+    numpy 2 spells its scalars' repr with the type; a message that says a time is
+    ``np.float64(0.2) s`` reads as noise. numpy scalars and arrays are shown as
+    the Python numbers and lists they hold (also inside a list or tuple);
+    everything else as ``repr`` shows it.
+    """
+    if type(value).__module__ == "numpy":
+        item, tolist = getattr(value, "item", None), getattr(value, "tolist", None)
+        if getattr(value, "ndim", 0) == 0 and callable(item):
+            return repr(item())
+        if callable(tolist):
+            return repr(tolist())
+    if isinstance(value, list) and type(value) is list:
+        return "[" + ", ".join(shown(v) for v in value) + "]"
+    if isinstance(value, tuple) and type(value) is tuple:
+        inner = ", ".join(shown(v) for v in value)
+        return f"({inner},)" if len(value) == 1 else f"({inner})"
+    return repr(value)
+
+
 class DrakeCollabError(Exception):
     """Base class of every error raised by drake_collab."""
 

@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation, Slerp
 
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import Trajectory
 
@@ -57,7 +57,7 @@ def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
 def _positive(name: str, value: float) -> float:
     value = float(value)
     if not (np.isfinite(value) and value > 0):
-        raise InvalidInputError(f"{name} must be positive and finite, got {value!r}")
+        raise InvalidInputError(f"{name} must be positive and finite, got {shown(value)}")
     return value
 
 
@@ -75,7 +75,7 @@ def _time_grid(duration: float, rate_hz: float) -> np.ndarray:
 def _vec(name: str, value: npt.ArrayLike, size: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be {size} finite numbers, got {value!r}")
+        raise InvalidInputError(f"{name} must be {size} finite numbers, got {shown(value)}")
     return arr
 
 
@@ -87,7 +87,7 @@ def _add_noise(
     traj_p: np.ndarray, traj_q: np.ndarray | None, noise: float, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray | None]:
     if noise < 0 or not np.isfinite(noise):
-        raise InvalidInputError(f"noise must be a non-negative std [m], got {noise!r}")
+        raise InvalidInputError(f"noise must be a non-negative std [m], got {shown(noise)}")
     if noise == 0:
         return traj_p, traj_q
     p = traj_p + rng.normal(0.0, noise, traj_p.shape)

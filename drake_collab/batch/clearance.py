@@ -67,7 +67,7 @@ from drake_collab.drake.clearance import (
     robot_geometries,
 )
 from drake_collab.drake.robot import Robot
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.geometry.capsules import LinkCapsules, link_capsules
 from drake_collab.schema.cell import Cell
 from drake_collab.schema.clearance import HandoverZone
@@ -395,7 +395,7 @@ def _check_smoothing(smoothing: float | None) -> None:
     if smoothing is not None and not (
         isinstance(smoothing, (int, float)) and math.isfinite(smoothing) and smoothing > 0
     ):
-        raise InvalidInputError(f"smoothing must be a positive length [m], got {smoothing!r}")
+        raise InvalidInputError(f"smoothing must be a positive length [m], got {shown(smoothing)}")
 
 
 # --------------------------------------------------------------------------- the model
@@ -800,7 +800,7 @@ class ClearanceApproximation:
         q = check_postures(self.robot, q)
         for name, value in (("margin", margin), ("human_margin", human_margin)):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise InvalidInputError(f"{name} must be a finite length [m], got {value!r}")
+                raise InvalidInputError(f"{name} must be a finite length [m], got {shown(value)}")
         R, p, axes, origins = self.chain.link_frames(q)
         A, B = self._ends(R, p)
         frames = q.shape[0]

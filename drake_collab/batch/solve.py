@@ -15,7 +15,7 @@ from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt
 from drake_collab.batch.objective import _rotation_angles, _Weights
 from drake_collab.batch.sensitivities import _sensitivities, ik_sensitivities
 from drake_collab.drake.ik import check_path
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.schema.batch_ik import HESSIANS
 from drake_collab.schema.solvers import IkConfig
@@ -145,7 +145,7 @@ def solve_batch(
             "max_iterations must be >= 1, tolerance and damping > 0, restarts >= 0"
         )
     if max_step is not None and not max_step > 0:
-        raise InvalidInputError(f"max_step must be > 0 [rad or m] or None, got {max_step!r}")
+        raise InvalidInputError(f"max_step must be > 0 [rad or m] or None, got {shown(max_step)}")
     p_t, R_t = check_targets(p_targets, R_targets)
     if config.position_only:
         R_t = None

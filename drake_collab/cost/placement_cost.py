@@ -43,6 +43,7 @@ from drake_collab.exceptions import (
     ConfigError,
     InvalidInputError,
     NotFittedError,
+    shown,
 )
 from drake_collab.geometry.placement import Placement
 from drake_collab.geometry.rotations import matrix_to_quaternion, quaternion_angle
@@ -208,10 +209,10 @@ class PlacementCost:
         self.tool_offset = None if tool_offset is None else rigid_transform(tool_offset)
         center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
-            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {x_center!r}")
+            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {shown(x_center)}")
         self.x_center = center
         if not math.isfinite(z_offset):
-            raise InvalidInputError(f"z_offset must be finite [m], got {z_offset!r}")
+            raise InvalidInputError(f"z_offset must be finite [m], got {shown(z_offset)}")
         self.z_offset = float(z_offset)
         self.uses_orientation = demo.robot.has_orientation and not self.ik_config.position_only
         self._chain: KinematicChain | None = None

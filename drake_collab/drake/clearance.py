@@ -63,7 +63,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex, RigidBody
 
 from drake_collab.drake.robot import Robot
-from drake_collab.exceptions import InvalidInputError, RobotModelError
+from drake_collab.exceptions import InvalidInputError, RobotModelError, shown
 from drake_collab.motion.trajectory import Trajectory
 from drake_collab.schema.cell import CELL_MODEL_NAME
 from drake_collab.schema.clearance import HandoverZone
@@ -176,7 +176,9 @@ def _positions(value: Trajectory | npt.ArrayLike, name: str, frames: int | None)
     try:
         arr = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be (N, 3) positions [m], got {points!r}") from None
+        raise InvalidInputError(
+            f"{name} must be (N, 3) positions [m], got {shown(points)}"
+        ) from None
     rows = "N" if frames is None else str(frames)
     if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
         raise InvalidInputError(f"{name} must have shape ({rows}, 3) [m], got {arr.shape}")
@@ -194,9 +196,9 @@ def _radius(value: float, name: str) -> float:
     try:
         radius = float(value)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number [m], got {value!r}") from None
+        raise InvalidInputError(f"{name} must be a number [m], got {shown(value)}") from None
     if not math.isfinite(radius) or radius < 0:
-        raise InvalidInputError(f"{name} must be finite and >= 0 [m], got {value!r}")
+        raise InvalidInputError(f"{name} must be finite and >= 0 [m], got {shown(value)}")
     return radius
 
 

@@ -61,7 +61,7 @@ from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from drake_collab.drake.robot import Robot, check_robot
-from drake_collab.exceptions import InvalidInputError, RobotModelError
+from drake_collab.exceptions import InvalidInputError, RobotModelError, shown
 from drake_collab.motion.trajectory import Trajectory
 
 __all__ = [
@@ -103,6 +103,8 @@ CHECK_RATE = 1000.0
 LIMIT_SLACK = 1e-6
 # Toppra's extra grid point before each break of the path, as a fraction of the segment.
 BREAK_OFFSET = 3e-4
+# The longest demonstration retimed [s] (its frame step cubed must not overflow).
+MAX_DURATION = 1e6
 # Two times closer than this [s] are the same instant.
 _TIME_TOL = 1e-9
 # The smoothing aims at this fraction of the tolerances, so that FK measured
@@ -159,7 +161,9 @@ def _positive_limits(value: npt.ArrayLike, n: int, name: str, unit: str) -> np.n
     try:
         limits = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be {n} numbers [{unit}], got {value!r}") from None
+        raise InvalidInputError(
+            f"{name} must be {n} numbers [{unit}], got {shown(value)}"
+        ) from None
     if limits.shape != (n,):
         raise InvalidInputError(
             f"{name} must have one value per joint, shape ({n},) [{unit}], got shape {limits.shape}"
@@ -167,7 +171,7 @@ def _positive_limits(value: npt.ArrayLike, n: int, name: str, unit: str) -> np.n
     bad = np.flatnonzero(~(np.isfinite(limits) & (limits > 0)))
     if len(bad):
         raise InvalidInputError(
-            f"{name}: joint {bad[0]} has {limits[bad[0]]!r}; every limit must be positive "
+            f"{name}: joint {bad[0]} has {shown(limits[bad[0]])}; every limit must be positive "
             f"and finite [{unit}]"
         )
     return limits
@@ -293,12 +297,17 @@ def _frame_times(times: npt.ArrayLike, num: int | None = None, name: str = "time
         raise InvalidInputError(f"{name} has {t.shape[0]} frames, q has {num}")
     if not np.all(np.isfinite(t)):
         raise InvalidInputError(f"{name}: frame {np.flatnonzero(~np.isfinite(t))[0]} is not finite")
+    if not t[-1] - t[0] <= MAX_DURATION:
+        raise InvalidInputError(
+            f"{name} span {t[-1] - t[0]:.4g} s, more than {MAX_DURATION:g} s: a demonstration "
+            "to retime lasts seconds to minutes (are its times in seconds?)"
+        )
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise InvalidInputError(
-            f"{name} must be strictly increasing; frame {i} (t = {t[i]!r} s) does not come "
-            f"after frame {i - 1} (t = {t[i - 1]!r} s)"
+            f"{name} must be strictly increasing; frame {i} (t = {shown(t[i])} s) does not come "
+            f"after frame {i - 1} (t = {shown(t[i - 1])} s)"
         )
     return t
 
@@ -506,8 +515,8 @@ def smooth_joint_path(
     if outside.any():
         k, j = (int(a[0]) for a in np.nonzero(outside))
         raise InvalidInputError(
-            f"q: frame {k} puts joint {robot.joint_names[j]} at {q_given[k, j]!r} rad, outside its "
-            f"limits [{lower[j]!r}, {upper[j]!r}]"
+            f"q: frame {k} puts joint {robot.joint_names[j]} at {shown(q_given[k, j])} rad, "
+            f"outside its limits [{shown(lower[j])}, {shown(upper[j])}]"
         )
     q_ik = np.clip(q_given, lower, upper)
     for name, value in (
@@ -516,9 +525,9 @@ def smooth_joint_path(
         ("smoothing_time", smoothing_time),
     ):
         if not (math.isfinite(value) and value > 0):
-            raise InvalidInputError(f"{name} must be positive and finite, got {value!r}")
+            raise InvalidInputError(f"{name} must be positive and finite, got {shown(value)}")
     if int(max_iterations) < 1:
-        raise InvalidInputError(f"max_iterations must be >= 1, got {max_iterations!r}")
+        raise InvalidInputError(f"max_iterations must be >= 1, got {shown(max_iterations)}")
     p_target, R_target = _targets(targets_p, targets_R, len(q_ik))
     chain = _kinematic_chain(robot, tool_offset)
 
@@ -715,7 +724,7 @@ class Retiming:
 def _uniform_times(start: float, end: float, rate_hz: float) -> np.ndarray:
     rate = float(rate_hz)
     if not (math.isfinite(rate) and rate > 0):
-        raise InvalidInputError(f"rate_hz must be positive and finite [Hz], got {rate_hz!r}")
+        raise InvalidInputError(f"rate_hz must be positive and finite [Hz], got {shown(rate_hz)}")
     count = int(math.floor((end - start) * rate + 1e-9)) + 1
     t = start + np.arange(count) / rate
     if end - t[-1] > _TIME_TOL:
@@ -754,8 +763,8 @@ def _check_path(path: DrakeTrajectory, demo_times: np.ndarray, n: int) -> None:
     ):
         if abs(mine - theirs) > _TIME_TOL:
             raise InvalidInputError(
-                f"path {what}s at s = {mine!r} s but the demonstration {what}s at "
-                f"{theirs!r} s: the path parameter must be the demonstration's time"
+                f"path {what}s at s = {shown(mine)} s but the demonstration {what}s at "
+                f"{shown(theirs)} s: the path parameter must be the demonstration's time"
             )
 
 
@@ -903,8 +912,8 @@ def _human_on_new_clock(
     s_end = float(time_map.value(end)[0, 0])
     if human.times[0] > s_start + _TIME_TOL or human.times[-1] < s_end - _TIME_TOL:
         raise InvalidInputError(
-            f"the human part spans [{human.times[0]!r}, {human.times[-1]!r}] s, which does "
-            f"not cover the retimed demonstration [{s_start!r}, {s_end!r}] s"
+            f"the human part spans [{shown(human.times[0])}, {shown(human.times[-1])}] s, which "
+            f"does not cover the retimed demonstration [{shown(s_start)}, {shown(s_end)}] s"
         )
     rate = 1.0 / human.nominal_period if human.num_frames > 1 else 1.0
     t_new = _uniform_times(start, end, rate)
@@ -1107,12 +1116,12 @@ def retime(
     velocity_limits = _positive_limits(velocity_limits, n, "velocity_limits", "rad/s")
     acceleration_limits = _positive_limits(acceleration_limits, n, "acceleration_limits", "rad/s²")
     if not (math.isfinite(check_rate) and check_rate >= 500.0):
-        raise InvalidInputError(f"check_rate must be >= 500 Hz, got {check_rate!r}")
+        raise InvalidInputError(f"check_rate must be >= 500 Hz, got {shown(check_rate)}")
     step = float(np.median(np.diff(demo_times)))
     if grid_step is None:
         grid_step = min(step / 4.0, 0.01)
     if not (math.isfinite(grid_step) and grid_step > 0):
-        raise InvalidInputError(f"grid_step must be positive [s], got {grid_step!r}")
+        raise InvalidInputError(f"grid_step must be positive [s], got {shown(grid_step)}")
 
     t0, t1 = float(demo_times[0]), float(demo_times[-1])
     identity = PiecewisePolynomial.FirstOrderHold([t0, t1], np.array([[t0, t1]]))

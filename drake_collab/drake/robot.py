@@ -49,6 +49,7 @@ from drake_collab.exceptions import (
     FrameNotFoundError,
     InvalidInputError,
     RobotModelError,
+    shown,
 )
 from drake_collab.schema.cell import Cell
 from drake_collab.schema.model_files import ModelFileError, check_model_file, resolve_url
@@ -193,11 +194,13 @@ def _limits(
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{what} must be {n} numbers [{unit}], got {value!r}") from None
+        raise InvalidInputError(
+            f"{what} must be {n} numbers [{unit}], got {shown(value)}"
+        ) from None
     if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InvalidInputError(
             f"{what} must be {n} positive finite numbers [{unit}], one per joint "
-            f"({', '.join(joint_names)}), got {value!r}"
+            f"({', '.join(joint_names)}), got {shown(value)}"
         )
     return arr
 
@@ -306,7 +309,7 @@ class Robot:
             center = np.asarray(workspace_center, dtype=float)
             if center.shape != (3,) or not np.all(np.isfinite(center)):
                 raise InvalidInputError(
-                    f"workspace_center must be 3 finite numbers [m], got {workspace_center!r}"
+                    f"workspace_center must be 3 finite numbers [m], got {shown(workspace_center)}"
                 )
             self.workspace_center = center
 

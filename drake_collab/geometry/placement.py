@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.geometry.rotations import rz, wrap_angle
 
 # wrap_angle lives in drake_collab.geometry.rotations; re-exported for existing imports.
@@ -42,10 +42,10 @@ class Placement:
                 value = float(value)
             except (TypeError, ValueError):
                 raise InvalidInputError(
-                    f"Placement.{field} must be a real number, got {value!r}"
+                    f"Placement.{field} must be a real number, got {shown(value)}"
                 ) from None
             if not math.isfinite(value):
-                raise InvalidInputError(f"Placement.{field} must be finite, got {value!r}")
+                raise InvalidInputError(f"Placement.{field} must be finite, got {shown(value)}")
             # Frozen dataclass: bypass __setattr__ to store the coerced float.
             object.__setattr__(self, field, value)
 
@@ -59,7 +59,9 @@ class Placement:
         try:
             arr = np.asarray(a, dtype=float)
         except (TypeError, ValueError):
-            raise InvalidInputError(f"placement must be numeric (x, y, yaw), got {a!r}") from None
+            raise InvalidInputError(
+                f"placement must be numeric (x, y, yaw), got {shown(a)}"
+            ) from None
         if arr.shape != (3,):
             raise InvalidInputError(
                 f"placement must have shape (3,) = (x, y, yaw), got shape {arr.shape}"
@@ -88,7 +90,7 @@ def _interval(name: str, value: Iterable[float]) -> tuple[float, float]:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
         raise InvalidInputError(
-            f"PlacementBounds.{name} must be a pair (lo, hi), got {value!r}"
+            f"PlacementBounds.{name} must be a pair (lo, hi), got {shown(value)}"
         ) from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise InvalidInputError(

@@ -29,6 +29,7 @@ from drake_collab.exceptions import (
     GapTooLongError,
     InvalidInputError,
     PlausibilityWarning,
+    shown,
 )
 from drake_collab.motion.trajectory import GAP_FACTOR, TIME_TOL, Trajectory
 
@@ -257,8 +258,8 @@ def check_increasing(
     if np.any(~(steps > 0.0)):
         i = int(np.flatnonzero(~(steps > 0.0))[0]) + 1
         raise DataFormatError(
-            f"column {column!r}: times must be strictly increasing, {times[i]!r} s does not "
-            f"come after {times[i - 1]!r} s",
+            f"column {column!r}: times must be strictly increasing, {shown(times[i])} s does not "
+            f"come after {shown(times[i - 1])} s",
             path=path,
             row=lines[i],
         )
@@ -315,7 +316,9 @@ def check_flag(value: object, name: str, *, allow_none: bool = False) -> bool | 
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
     allowed = "True, False or None" if allow_none else "True or False"
-    raise InvalidInputError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
+    raise InvalidInputError(
+        f"{name} must be {allowed}, got {shown(value)} ({type(value).__name__})"
+    )
 
 
 def check_rate(
@@ -326,11 +329,11 @@ def check_rate(
         value = float(rate)
     except (TypeError, ValueError):
         raise DataFormatError(
-            f"{what} must be a number [Hz], got {rate!r}", path=path, row=row
+            f"{what} must be a number [Hz], got {shown(rate)}", path=path, row=row
         ) from None
     if not (np.isfinite(value) and 0.0 < value <= MAX_RATE_HZ):
         raise DataFormatError(
-            f"{what} must be a positive rate of at most {MAX_RATE_HZ:g} Hz, got {value!r}",
+            f"{what} must be a positive rate of at most {MAX_RATE_HZ:g} Hz, got {shown(value)}",
             path=path,
             row=row,
         )
@@ -376,9 +379,11 @@ def check_max_gap(max_gap: float) -> float:
     try:
         value = float(max_gap)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"max_gap must be a number of seconds, got {max_gap!r}") from None
+        raise InvalidInputError(
+            f"max_gap must be a number of seconds, got {shown(max_gap)}"
+        ) from None
     if not (np.isfinite(value) and value >= 0.0):
-        raise InvalidInputError(f"max_gap must be finite and >= 0 [s], got {max_gap!r}")
+        raise InvalidInputError(f"max_gap must be finite and >= 0 [s], got {shown(max_gap)}")
     return value
 
 

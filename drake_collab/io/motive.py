@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from drake_collab.exceptions import DataFormatError, InvalidInputError
+from drake_collab.exceptions import DataFormatError, InvalidInputError, shown
 from drake_collab.io._common import (
     C_ZM,
     CUT_ROW_CONTEXT,
@@ -589,14 +589,17 @@ def _parse_take(
     if odd.any():
         i = int(np.flatnonzero(odd)[0])
         raise DataFormatError(
-            f"column 'Frame': expected a frame number, got {frames[i]!r}", path=path, row=lines[i]
+            f"column 'Frame': expected a frame number, got {shown(frames[i])}",
+            path=path,
+            row=lines[i],
         )
     times = values[:, 1]
     steps = np.diff(times)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise DataFormatError(
-            f"column 'Time (Seconds)': {times[i]!r} s does not come after {times[i - 1]!r} s",
+            f"column 'Time (Seconds)': {shown(times[i])} s does not come after "
+            f"{shown(times[i - 1])} s",
             path=path,
             row=lines[i],
         )
@@ -934,9 +937,11 @@ def save_motive_csv(
     try:
         rate = float(frame_rate)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"frame_rate must be a number [Hz], got {frame_rate!r}") from None
+        raise InvalidInputError(
+            f"frame_rate must be a number [Hz], got {shown(frame_rate)}"
+        ) from None
     if not (np.isfinite(rate) and rate > 0):
-        raise InvalidInputError(f"frame_rate must be positive [Hz], got {frame_rate!r}")
+        raise InvalidInputError(f"frame_rate must be positive [Hz], got {shown(frame_rate)}")
     scale = MOTIVE_LENGTH_UNITS.get(str(length_units).lower())
     if scale is None:
         raise InvalidInputError(

@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.geometry.placement import Placement
 from drake_collab.motion.trajectory import TIME_TOL, Trajectory
 
@@ -133,7 +133,7 @@ class CollaborativeDemo:
             rate_hz = 1.0 / min(periods)
         rate = float(rate_hz)
         if not (np.isfinite(rate) and rate > 0.0):
-            raise InvalidInputError(f"rate_hz must be positive and finite, got {rate_hz!r}")
+            raise InvalidInputError(f"rate_hz must be positive and finite, got {shown(rate_hz)}")
         n = int(np.floor(max(t1 - t0, 0.0) * rate + 1e-6)) + 1
         times = t0 + np.arange(n) / rate
         resampled = {body: traj.resample_at(times) for body, traj in (bodies or {}).items()}
@@ -254,12 +254,12 @@ class CollaborativeDemo:
         threshold, pad, width = float(speed_threshold), float(margin), float(window)
         if not (np.isfinite(threshold) and threshold > 0.0):
             raise InvalidInputError(
-                f"speed_threshold must be positive and finite [m/s], got {speed_threshold!r}"
+                f"speed_threshold must be positive and finite [m/s], got {shown(speed_threshold)}"
             )
         if not (np.isfinite(pad) and pad >= 0.0):
-            raise InvalidInputError(f"margin must be finite and >= 0 [s], got {margin!r}")
+            raise InvalidInputError(f"margin must be finite and >= 0 [s], got {shown(margin)}")
         if not (np.isfinite(width) and width > 0.0):
-            raise InvalidInputError(f"window must be positive and finite [s], got {window!r}")
+            raise InvalidInputError(f"window must be positive and finite [s], got {shown(window)}")
         if self.num_frames < 2:
             raise InvalidInputError("active_segment needs at least 2 samples to measure speed")
         t = self.times

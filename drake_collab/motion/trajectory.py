@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation, Slerp
 
-from drake_collab.exceptions import GapTooLongError, InvalidInputError
+from drake_collab.exceptions import GapTooLongError, InvalidInputError, shown
 from drake_collab.geometry.placement import Placement
 from drake_collab.geometry.rotations import rz
 
@@ -86,8 +86,8 @@ class Trajectory:
         if np.any(steps <= 0.0):
             i = _first_bad_row(steps <= 0.0) + 1
             raise InvalidInputError(
-                f"times must be strictly increasing; row {i} (t={t[i]!r} s) "
-                f"does not come after row {i - 1} (t={t[i - 1]!r} s)"
+                f"times must be strictly increasing; row {i} (t={shown(t[i])} s) "
+                f"does not come after row {i - 1} (t={shown(t[i - 1])} s)"
             )
         q = None
         if self.quaternions is not None:
@@ -186,8 +186,8 @@ class Trajectory:
         if outside.any():
             i = _first_bad_row(outside)
             raise InvalidInputError(
-                f"time {t_new[i]!r} s (index {i}) lies outside the recorded span "
-                f"[{t0!r}, {t1!r}] s; trajectories are not extrapolated"
+                f"time {shown(t_new[i])} s (index {i}) lies outside the recorded span "
+                f"[{shown(t0)}, {shown(t1)}] s; trajectories are not extrapolated"
             )
         t_query = np.clip(t_new, t0, t1)
         if self.num_frames == 1:
@@ -206,7 +206,7 @@ class Trajectory:
         """Resample on a uniform grid t0 + k / rate_hz [Hz] that stays inside [t0, t1]."""
         rate = float(rate_hz)
         if not (np.isfinite(rate) and rate > 0.0):
-            raise InvalidInputError(f"rate_hz must be positive and finite, got {rate_hz!r}")
+            raise InvalidInputError(f"rate_hz must be positive and finite, got {shown(rate_hz)}")
         n = int(np.floor(self.duration * rate + 1e-6)) + 1
         return self.resample_at(self.times[0] + np.arange(n) / rate)
 
@@ -224,7 +224,9 @@ class Trajectory:
         """
         max_gap = float(max_gap)
         if not (np.isfinite(max_gap) and max_gap >= 0.0):
-            raise InvalidInputError(f"max_gap must be a non-negative number [s], got {max_gap!r}")
+            raise InvalidInputError(
+                f"max_gap must be a non-negative number [s], got {shown(max_gap)}"
+            )
         if self.num_frames < 2:
             return self
         if rate_hz is None:
@@ -232,7 +234,9 @@ class Trajectory:
         else:
             rate = float(rate_hz)
             if not (np.isfinite(rate) and rate > 0.0):
-                raise InvalidInputError(f"rate_hz must be positive and finite, got {rate_hz!r}")
+                raise InvalidInputError(
+                    f"rate_hz must be positive and finite, got {shown(rate_hz)}"
+                )
             period = 1.0 / rate
         steps = np.diff(self.times)
         gaps = np.flatnonzero(steps > GAP_FACTOR * period)
@@ -259,12 +263,14 @@ class Trajectory:
     def trim(self, t0: float, t1: float) -> Trajectory:
         """Keep the samples with t0 <= t <= t1 [s] (no interpolation at the ends)."""
         if not (np.isfinite(t0) and np.isfinite(t1)) or t1 < t0:
-            raise InvalidInputError(f"trim needs finite t0 <= t1 [s], got ({t0!r}, {t1!r})")
+            raise InvalidInputError(
+                f"trim needs finite t0 <= t1 [s], got ({shown(t0)}, {shown(t1)})"
+            )
         keep = (self.times >= t0 - TIME_TOL) & (self.times <= t1 + TIME_TOL)
         if not keep.any():
             raise InvalidInputError(
-                f"trim({t0!r}, {t1!r}) keeps no sample of a trajectory spanning "
-                f"[{self.times[0]!r}, {self.times[-1]!r}] s"
+                f"trim({shown(t0)}, {shown(t1)}) keeps no sample of a trajectory spanning "
+                f"[{shown(self.times[0])}, {shown(self.times[-1])}] s"
             )
         return self._select(keep)
 
@@ -284,7 +290,7 @@ class Trajectory:
         """
         window_s = float(window_s)
         if not (np.isfinite(window_s) and window_s > 0.0):
-            raise InvalidInputError(f"window_s must be positive [s], got {window_s!r}")
+            raise InvalidInputError(f"window_s must be positive [s], got {shown(window_s)}")
         if self.num_frames < 2:
             return self
         steps = np.diff(self.times)
@@ -331,7 +337,7 @@ class Trajectory:
             R = rz(theta.yaw)
             t = np.array([theta.x, theta.y, 0.0])
         if not np.isfinite(z_offset):
-            raise InvalidInputError(f"z_offset must be finite [m], got {z_offset!r}")
+            raise InvalidInputError(f"z_offset must be finite [m], got {shown(z_offset)}")
         p = self.positions @ R.T + t + np.array([0.0, 0.0, float(z_offset)])
         q = None
         if self.quaternions is not None:
@@ -341,7 +347,7 @@ class Trajectory:
     def shifted(self, dt: float) -> Trajectory:
         """Return the same samples with every time moved by ``dt`` [s]."""
         if not np.isfinite(dt):
-            raise InvalidInputError(f"dt must be finite [s], got {dt!r}")
+            raise InvalidInputError(f"dt must be finite [s], got {shown(dt)}")
         return Trajectory(self.times + float(dt), self.positions, self.quaternions)
 
     def position_only(self) -> Trajectory:

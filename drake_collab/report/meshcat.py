@@ -64,7 +64,7 @@ from pydrake.systems.framework import Context, Diagram
 
 from drake_collab._files import atomic_write
 from drake_collab.drake.robot import Robot, check_robot
-from drake_collab.exceptions import InvalidInputError, NotFittedError, RobotModelError
+from drake_collab.exceptions import InvalidInputError, NotFittedError, RobotModelError, shown
 from drake_collab.geometry.placement import Placement
 from drake_collab.schema.cell import Cell
 
@@ -154,9 +154,9 @@ def _positive(name: str, value: object) -> float:
     try:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a positive number, got {value!r}") from None
+        raise InvalidInputError(f"{name} must be a positive number, got {shown(value)}") from None
     if not (np.isfinite(number) and number > 0):
-        raise InvalidInputError(f"{name} must be positive and finite, got {value!r}")
+        raise InvalidInputError(f"{name} must be positive and finite, got {shown(value)}")
     return number
 
 
@@ -545,7 +545,7 @@ def animate_optimization(
     fps = _positive("frames_per_second", frames_per_second)
     if not isinstance(frames_per_iteration, (int, np.integer)) or frames_per_iteration < 1:
         raise InvalidInputError(
-            f"frames_per_iteration must be a positive int, got {frames_per_iteration!r}"
+            f"frames_per_iteration must be a positive int, got {shown(frames_per_iteration)}"
         )
     fpi = int(frames_per_iteration)
     history = list(result.history)

@@ -29,7 +29,7 @@ from matplotlib.colors import LogNorm, Normalize, SymLogNorm
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
-from drake_collab.exceptions import InvalidInputError
+from drake_collab.exceptions import InvalidInputError, shown
 
 if TYPE_CHECKING:  # (duck-typed at run time; these modules import much of the package)
     from matplotlib.artist import Artist
@@ -243,9 +243,9 @@ def cost_grid(
 
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) \
             or resolution < 2:  # fmt: skip
-        raise InvalidInputError(f"resolution must be an int >= 2, got {resolution!r}")
+        raise InvalidInputError(f"resolution must be an int >= 2, got {shown(resolution)}")
     if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin > 0):
-        raise InvalidInputError(f"margin must be a finite number > 0 [m], got {margin!r}")
+        raise InvalidInputError(f"margin must be a finite number > 0 [m], got {shown(margin)}")
     theta = Placement.coerce(center)
     resolution = int(resolution)
     offsets = np.linspace(-margin, margin, resolution)

@@ -192,7 +192,8 @@ class PlacementResult:
         """(N, n) q̇ [rad/s] at the demonstrated timing (central differences)."""
         if len(self.times) < 2:
             return np.zeros_like(self.q)
-        return np.gradient(self.q, self.times, axis=0)
+        with np.errstate(over="ignore"):  # frames 1e199 s apart: speeds 0, not a warning
+            return np.gradient(self.q, self.times, axis=0)
 
     def velocity_check(self) -> VelocityCheck:
         """Max |q̇|/q̇_max per joint at the demonstrated timing, and the frames beyond 1."""

@@ -9,7 +9,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
-from drake_collab.exceptions import ConfigError
+from drake_collab.exceptions import ConfigError, shown
 
 __all__ = ["HESSIANS", "BatchIkConfig"]
 
@@ -61,19 +61,19 @@ class BatchIkConfig:
         for name, least in (("max_iterations", 1), ("restarts", 0), ("max_sweeps", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise ConfigError(f"BatchIkConfig.{name} must be an integer, got {value!r}")
+                raise ConfigError(f"BatchIkConfig.{name} must be an integer, got {shown(value)}")
             if value < least:
-                raise ConfigError(f"BatchIkConfig.{name} must be >= {least}, got {value!r}")
+                raise ConfigError(f"BatchIkConfig.{name} must be >= {least}, got {shown(value)}")
         for name in ("tolerance", "damping", "max_jump"):
             value = getattr(self, name)
             if not _positive(value, allow_inf=False):
                 raise ConfigError(
-                    f"BatchIkConfig.{name} must be a finite number > 0, got {value!r}"
+                    f"BatchIkConfig.{name} must be a finite number > 0, got {shown(value)}"
                 )
         if not _positive(self.max_step, allow_inf=True):
             raise ConfigError(
                 f"BatchIkConfig.max_step must be > 0 (inf for no limit) [rad or m], "
-                f"got {self.max_step!r}"
+                f"got {shown(self.max_step)}"
             )
         if self.hessian not in HESSIANS:
             raise ConfigError(

@@ -54,7 +54,7 @@ from pydrake.planning import RobotDiagramBuilder
 
 from drake_collab._packages import package_folders, register_packages
 from drake_collab._paths import not_a_file
-from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError
+from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError, shown
 from drake_collab.schema.model_files import ModelFileError, check_model_file
 
 __all__ = [
@@ -93,9 +93,9 @@ def _floats(where: str, value: Any, size: int) -> list[float]:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be {size} numbers, got {value!r}") from None
+        raise ConfigError(f"{where} must be {size} numbers, got {shown(value)}") from None
     if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{where} must be {size} finite numbers, got {value!r}")
+        raise ConfigError(f"{where} must be {size} finite numbers, got {shown(value)}")
     return [float(v) for v in arr]
 
 
@@ -103,10 +103,10 @@ def _number(where: str, value: Any, *, positive: bool = False) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be a number, got {value!r}") from None
+        raise ConfigError(f"{where} must be a number, got {shown(value)}") from None
     if not math.isfinite(number) or (positive and number <= 0):
         kind = "positive and finite" if positive else "finite"
-        raise ConfigError(f"{where} must be {kind}, got {value!r}")
+        raise ConfigError(f"{where} must be {kind}, got {shown(value)}")
     return number
 
 

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_collab.exceptions import ConfigError
+from drake_collab.exceptions import ConfigError, shown
 
 
 @dataclass
@@ -35,7 +35,7 @@ class HandoverZone:
                 radius = float(self.radius)
             except (TypeError, ValueError):
                 raise ConfigError(
-                    f"handover_zone.radius must be a number or null, got {self.radius!r}"
+                    f"handover_zone.radius must be a number or null, got {shown(self.radius)}"
                 ) from None
             if not math.isfinite(radius) or radius < 0:
                 raise ConfigError(f"handover_zone.radius must be finite and >= 0 [m], got {radius}")
@@ -45,7 +45,7 @@ class HandoverZone:
             if center.shape != (3,) or not np.all(np.isfinite(center)):
                 raise ConfigError(
                     "handover_zone.center must be 3 finite numbers [m] or null, "
-                    f"got {self.center!r}"
+                    f"got {shown(self.center)}"
                 )
             self.center = [float(v) for v in center]
         return self
@@ -81,7 +81,7 @@ class ClearanceConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(
-                    f"clearance.{name} must be a finite length >= 0 [m], got {value!r}"
+                    f"clearance.{name} must be a finite length >= 0 [m], got {shown(value)}"
                 )
         if not isinstance(self.exempt_links, int) or self.exempt_links < 0:
             raise ConfigError(

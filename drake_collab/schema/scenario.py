@@ -40,7 +40,7 @@ from pydrake.math import RigidTransform
 
 from drake_collab._files import atomic_write
 from drake_collab._paths import not_a_file
-from drake_collab.exceptions import ConfigError, InvalidInputError
+from drake_collab.exceptions import ConfigError, InvalidInputError, shown
 from drake_collab.geometry.placement import PlacementBounds
 from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.schema.batch_ik import BatchIkConfig
@@ -77,7 +77,7 @@ class BoundsConfig:
 
 def _pair(values: list[float]) -> tuple[float, float]:
     if len(values) != 2:
-        raise ConfigError(f"bounds need [lo, hi], got {values!r}")
+        raise ConfigError(f"bounds need [lo, hi], got {shown(values)}")
     return float(values[0]), float(values[1])
 
 
@@ -152,13 +152,13 @@ class Scenario:
             value = getattr(self, name)
             if not isinstance(value, kind):
                 raise ConfigError(
-                    f"{name} must be a {kind.__name__} section (a mapping), got {value!r}"
+                    f"{name} must be a {kind.__name__} section (a mapping), got {shown(value)}"
                 )
             value.validate()  # type: ignore[attr-defined]
         for name, kind in (("robot", RobotSource), ("cell", Cell), ("bounds", BoundsConfig)):
             value = getattr(self, name)
             if value is not None and not isinstance(value, kind):
-                raise ConfigError(f"{name} must be a mapping or null, got {value!r}")
+                raise ConfigError(f"{name} must be a mapping or null, got {shown(value)}")
         if self.robot is not None:
             self.robot.validate()
         if self.cell is not None:
@@ -177,28 +177,32 @@ class Scenario:
         }
         for name, (value, least) in counts.items():
             if not _is_int(value) or value < least:
-                raise ConfigError(f"{name} must be an integer >= {least}, got {value!r}")
+                raise ConfigError(f"{name} must be an integer >= {least}, got {shown(value)}")
         if self.seed >= 2**63:
             raise ConfigError(f"seed must be below 2**63, got {self.seed}")
         for name, least in (("workers", 1), ("keyframes", 2)):
             value = getattr(self, name)
             if value is not None and (not _is_int(value) or value < least):
-                raise ConfigError(f"{name} must be an integer >= {least} or null, got {value!r}")
+                raise ConfigError(
+                    f"{name} must be an integer >= {least} or null, got {shown(value)}"
+                )
         if not _is_real(self.z_offset) or not math.isfinite(self.z_offset):
-            raise ConfigError(f"z_offset must be a finite number [m], got {self.z_offset!r}")
+            raise ConfigError(f"z_offset must be a finite number [m], got {shown(self.z_offset)}")
         if self.x_center is not None:
             center = np.asarray(self.x_center, dtype=object)
             if center.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in center):
-                raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center!r}")
+                raise ConfigError(
+                    f"x_center must be 3 finite numbers [m], got {shown(self.x_center)}"
+                )
         if self.tool_offset is not None:
             self.tool_offset_transform()
         if not isinstance(self.starts, list):
-            raise ConfigError(f"starts must be a list of [x, y, yaw], got {self.starts!r}")
+            raise ConfigError(f"starts must be a list of [x, y, yaw], got {shown(self.starts)}")
         for k, start in enumerate(self.starts):
             values = np.asarray(start, dtype=object)
             if values.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in values):
                 raise ConfigError(
-                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {start!r}"
+                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {shown(start)}"
                 )
         return self
 

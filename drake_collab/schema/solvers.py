@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_collab.exceptions import ConfigError
+from drake_collab.exceptions import ConfigError, shown
 
 _MODES = ("constrained", "soft")
 
@@ -65,15 +65,15 @@ class IkConfig:
         for name in ("position_tolerance", "orientation_tolerance", "solver_tolerance"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"IkConfig.{name} must be > 0, got {value!r}")
+                raise ConfigError(f"IkConfig.{name} must be > 0, got {shown(value)}")
         for name in ("position_weight", "orientation_weight", "rest_posture_weight"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
-                raise ConfigError(f"IkConfig.{name} must be >= 0, got {value!r}")
+                raise ConfigError(f"IkConfig.{name} must be >= 0, got {shown(value)}")
         if not (np.isfinite(self.joint_margin) and self.joint_margin >= 0):
             raise ConfigError(
                 "IkConfig.joint_margin must be a finite angle >= 0 [rad], "
-                f"got {self.joint_margin!r}"
+                f"got {shown(self.joint_margin)}"
             )
         if self.max_iterations < 1 or self.attempts < 0:
             raise ConfigError("IkConfig.max_iterations must be >= 1 and attempts >= 0")
@@ -116,9 +116,11 @@ class DescentConfig:
     def validate(self) -> "DescentConfig":
         for name in ("fd_step_xy", "fd_step_yaw", "initial_step", "step_tolerance"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"DescentConfig.{name} must be > 0, got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"DescentConfig.{name} must be > 0, got {shown(getattr(self, name))}"
+                )
         if not 0 < self.armijo < 1:
-            raise ConfigError(f"DescentConfig.armijo must be in (0, 1), got {self.armijo!r}")
+            raise ConfigError(f"DescentConfig.armijo must be in (0, 1), got {shown(self.armijo)}")
         if self.max_backtracks < 1 or self.cost_tolerance < 0:
             raise ConfigError("DescentConfig.max_backtracks must be >= 1, cost_tolerance >= 0")
         if self.direction not in DIRECTIONS:

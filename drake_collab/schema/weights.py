@@ -4,7 +4,7 @@ import math
 import numbers
 from dataclasses import dataclass, fields
 
-from drake_collab.exceptions import ConfigError
+from drake_collab.exceptions import ConfigError, shown
 
 _HUMAN_TERMS = ("density", "log_density")
 
@@ -69,11 +69,11 @@ class CostWeights:
             value = getattr(self, f.name)
             if not (isinstance(value, numbers.Real) and math.isfinite(value) and float(value) >= 0):
                 raise ConfigError(
-                    f"CostWeights.{f.name} must be a finite number >= 0, got {value!r}"
+                    f"CostWeights.{f.name} must be a finite number >= 0, got {shown(value)}"
                 )
         if self.comfort_radius <= 0:
             raise ConfigError(
-                f"CostWeights.comfort_radius must be > 0 [σ], got {self.comfort_radius!r}"
+                f"CostWeights.comfort_radius must be > 0 [σ], got {shown(self.comfort_radius)}"
             )
         if self.human_term not in _HUMAN_TERMS:
             raise ConfigError(

@@ -44,7 +44,7 @@ from sklearn.utils import check_array
 from threadpoolctl import threadpool_limits
 
 from drake_collab._files import atomic_write
-from drake_collab.exceptions import DataFormatError, InvalidInputError, NotFittedError
+from drake_collab.exceptions import DataFormatError, InvalidInputError, NotFittedError, shown
 from drake_collab.workspace.plausibility import check_workspace_points
 
 if TYPE_CHECKING:
@@ -109,7 +109,7 @@ def _mixture_problem(weights: np.ndarray, means: np.ndarray, covariances: np.nda
     if abs(total - 1.0) > WEIGHT_SUM_TOLERANCE:
         return (
             f"mixture weights must sum to 1 (within {WEIGHT_SUM_TOLERANCE:g}), "
-            f"they sum to {total!r}"
+            f"they sum to {shown(total)}"
         )
     for i, cov in enumerate(covariances):
         if np.max(np.abs(cov - cov.T)) > 1e-10 * max(float(np.max(np.abs(cov))), 1e-300):
@@ -201,7 +201,7 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
         for name in ("n_init", "max_iter"):
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
-                raise InvalidInputError(f"{name} must be a positive int, got {value!r}")
+                raise InvalidInputError(f"{name} must be a positive int, got {shown(value)}")
         if not (
             isinstance(self.reg_covar, numbers.Real)
             and not isinstance(self.reg_covar, bool)
@@ -209,7 +209,7 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
             and self.reg_covar >= 0.0
         ):
             raise InvalidInputError(
-                f"reg_covar must be a finite number >= 0 [m²], got {self.reg_covar!r}"
+                f"reg_covar must be a finite number >= 0 [m²], got {shown(self.reg_covar)}"
             )
         if not (
             self.random_state is None
@@ -618,7 +618,9 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
         def integer(key: str, *, low: int) -> int:
             value = fitted[key]
             if not _is_int(value) or value < low:
-                raise DataFormatError(f"{key} must be an int >= {low}, got {value!r}", path=path)
+                raise DataFormatError(
+                    f"{key} must be an int >= {low}, got {shown(value)}", path=path
+                )
             return int(value)
 
         def array(key: str, shape: tuple[int, ...], meaning: str) -> np.ndarray:

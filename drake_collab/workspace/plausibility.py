@@ -13,7 +13,8 @@ The limits, all in metres (cell frame W or demonstration frame D, z up):
 
 * a wrist's height: :data:`WRIST_HEIGHT_RANGE` (−0.5 … 2.5 m);
 * a demonstration's extent (largest side of the box around both parts'
-  positions): :data:`DEMO_EXTENT_RANGE` (1 cm … 5 m);
+  positions): :data:`DEMO_EXTENT_RANGE` (1 cm … 5 m); the time between its
+  frames (median, in seconds): :data:`FRAME_STEP_RANGE` (10 µs … 10 s);
 * a workspace cloud's extent along every coordinate it uses:
   :data:`WORKSPACE_EXTENT_RANGE` (1 cm … 20 m);
 * the workspace cloud and the demonstration on one scale: their characteristic
@@ -35,10 +36,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from drake_collab.exceptions import InvalidInputError, PlausibilityWarning
+from drake_collab.exceptions import InvalidInputError, PlausibilityWarning, shown
 
 __all__ = [
     "DEMO_EXTENT_RANGE",
+    "FRAME_STEP_RANGE",
     "MAX_SCALE_RATIO",
     "RECORDING_LENGTH_RANGE",
     "WORKSPACE_EXTENT_RANGE",
@@ -56,6 +58,7 @@ DEMO_EXTENT_RANGE = (0.01, 5.0)
 WORKSPACE_EXTENT_RANGE = (0.01, 20.0)
 MAX_SCALE_RATIO = 20.0
 RECORDING_LENGTH_RANGE = (0.005, 20.0)
+FRAME_STEP_RANGE = (1e-5, 10.0)
 # Metres per unit of the units a recording may be in, to name the factor that fixes one.
 _UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 
@@ -174,13 +177,14 @@ def check_demo(
         strict: raise :class:`InvalidInputError` instead of warning.
         hint: ends the message: how to say "I mean it".
 
-    Heights must lie in :data:`WRIST_HEIGHT_RANGE` (−0.5 … 2.5 m) and the largest
+    Heights must lie in :data:`WRIST_HEIGHT_RANGE` (−0.5 … 2.5 m), the largest
     side of the box around all positions in :data:`DEMO_EXTENT_RANGE`
-    (1 cm … 5 m). Returns the problems found.
+    (1 cm … 5 m), and a demo's median frame step in :data:`FRAME_STEP_RANGE`
+    (10 µs … 10 s). Returns the problems found.
     """
     p = _demo_positions(demo)
     if not np.isfinite(z_offset):
-        raise InvalidInputError(f"z_offset must be finite [m], got {z_offset!r}")
+        raise InvalidInputError(f"z_offset must be finite [m], got {shown(z_offset)}")
     heights = p[:, 2] + float(z_offset)
     problems = []
     lo, hi = WRIST_HEIGHT_RANGE
@@ -195,6 +199,15 @@ def check_demo(
         problems.append(f"the wrists move over {extent:.4g} m, more than a person does ({hi} m)")
     elif extent < lo:
         problems.append(f"the wrists move over only {extent:.3g} m (less than {lo} m)")
+    times = getattr(demo, "times", None)
+    if times is not None and len(times) > 1:
+        step = float(np.median(np.diff(np.asarray(times, dtype=float))))
+        lo, hi = FRAME_STEP_RANGE
+        if not lo <= step <= hi:
+            problems.append(
+                f"its frames are {step:.3g} s apart (median), outside [{lo:g}, {hi:g}] s: are "
+                "its times in seconds?"
+            )
     name = getattr(demo, "name", "")
     what = f"demonstration {name!r}" if name else "demonstration"
     return _report(problems, what=what, strict=strict, hint=hint)
@@ -224,7 +237,7 @@ def check_scale(
     """
     max_ratio = float(max_ratio)
     if not (np.isfinite(max_ratio) and max_ratio > 1.0):
-        raise InvalidInputError(f"max_ratio must be a finite number > 1, got {max_ratio!r}")
+        raise InvalidInputError(f"max_ratio must be a finite number > 1, got {shown(max_ratio)}")
     if hasattr(workspace, "log_density") and not hasattr(workspace, "means_"):
         return []
     length_ws = characteristic_length(workspace)
