@@ -134,3 +134,10 @@ def test_save_never_overwrites_or_leaves_a_temporary(saved, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.npz"]
     with pytest.raises(InvalidInputError, match=".npz"):
         result.save(tmp_path / "r.json")
+
+
+def test_retime_needs_a_robot_not_its_name(saved):
+    result = PlacementResult.load(saved)
+    with pytest.raises(InvalidInputError, match=r"got the name 'iiwa14': load it with "
+                                                r"load_robot\('iiwa14'\)"):  # fmt: skip
+        result.retime(robot="iiwa14")
