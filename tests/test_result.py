@@ -88,6 +88,10 @@ def test_an_empty_or_truncated_file(saved, tmp_path):
         ({"q": None}, "'q' is missing"),
         ({"q": np.zeros((6, 3))}, "'q' must have shape"),
         ({"q": np.full((6, 7), np.nan)}, "NaN"),
+        ({"q": np.full((6, 7), 1e200)}, r"'q': frame 0, joint 0 is 1e\+200 rad"),
+        ({"orientation_error": np.full(6, np.inf)}, "orientation_error"),
+        ({"clearance": np.full(6, np.nan)}, "'clearance' holds NaN"),
+        ({"robot_p": np.full((6, 3), 1e200)}, r"'robot_p': frame 0 is at \[1e\+200, "),
         ({"times": np.array("0, 1, 2")}, "'times'"),
         ({"velocity_limits": np.zeros(7)}, "velocity_limits"),
         ({"lower_limits": np.full(7, 5.0)}, "lower <= upper"),
@@ -130,3 +134,10 @@ def test_save_never_overwrites_or_leaves_a_temporary(saved, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.npz"]
     with pytest.raises(InvalidInputError, match=".npz"):
         result.save(tmp_path / "r.json")
+
+
+def test_retime_needs_a_robot_not_its_name(saved):
+    result = PlacementResult.load(saved)
+    with pytest.raises(InvalidInputError, match=r"got the name 'iiwa14': load it with "
+                                                r"load_robot\('iiwa14'\)"):  # fmt: skip
+        result.retime(robot="iiwa14")

@@ -16,8 +16,9 @@ import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 
-from drake_collab.drake.robot import Robot
+from drake_collab.drake.robot import Robot, check_robot
 from drake_collab.exceptions import InvalidInputError, RobotModelError
+from drake_collab.geometry.transforms import rigid_transform
 
 __all__ = ["KinematicChain"]
 
@@ -118,6 +119,7 @@ class KinematicChain:
                 the chain read does not reproduce the plant's forward kinematics
                 (e.g. a joint whose parent body is outboard of its child).
         """
+        robot = check_robot(robot)
         plant, context = robot.plant, robot.plant.CreateDefaultContext()
         context.SetTimeStateAndParametersFrom(robot.context)
         joints = list(robot.joints)
@@ -150,7 +152,7 @@ class KinematicChain:
             X = plant.CalcRelativeTransform(context, joint.frame_on_child(), frame)
             R_links.append(X.rotation().matrix())
             p_links.append(X.translation())
-        X_EH = RigidTransform() if tool_offset is None else RigidTransform(tool_offset)
+        X_EH = RigidTransform() if tool_offset is None else rigid_transform(tool_offset)
         X_last = RigidTransform(RotationMatrix(R_links[-1]), p_links[-1]).multiply(X_EH)
         R_links[-1], p_links[-1] = X_last.rotation().matrix(), X_last.translation()
         chain = cls(

@@ -52,14 +52,16 @@ from drake_collab.drake.clearance import (
     partner_geometry,
 )
 from drake_collab.drake.ik import TrajectoryIkResult, margin_limits, solve_trajectory_ik
-from drake_collab.drake.robot import Robot, load_robot
+from drake_collab.drake.robot import Robot, check_robot, load_robot
 from drake_collab.exceptions import (
     ConfigError,
     InvalidInputError,
     NotFittedError,
+    shown,
 )
 from drake_collab.geometry.placement import Placement
 from drake_collab.geometry.rotations import matrix_to_quaternion
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
@@ -197,7 +199,7 @@ class PlacementCost:
         if not isinstance(demo, CollaborativeDemo):
             raise InvalidInputError(f"demo must be a CollaborativeDemo, got {type(demo).__name__}")
         check_workspace_model(workspace_model)
-        self.robot = robot
+        self.robot = robot = check_robot(robot)
         self.demo = demo
         self.workspace_model = workspace_model
         self.weights = (weights or CostWeights()).validate()
@@ -209,13 +211,13 @@ class PlacementCost:
                 f"batch_config must be a BatchIkConfig, got {type(batch_config).__name__}"
             )
         self.batch_config = (batch_config or BatchIkConfig()).validate()
-        self.tool_offset = None if tool_offset is None else RigidTransform(tool_offset)
+        self.tool_offset = None if tool_offset is None else rigid_transform(tool_offset)
         center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
-            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {x_center!r}")
+            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {shown(x_center)}")
         self.x_center = center
         if not math.isfinite(z_offset):
-            raise InvalidInputError(f"z_offset must be finite [m], got {z_offset!r}")
+            raise InvalidInputError(f"z_offset must be finite [m], got {shown(z_offset)}")
         self.z_offset = float(z_offset)
         self.uses_orientation = demo.robot.has_orientation and not self.ik_config.position_only
         self._chain: KinematicChain | None = None

@@ -21,6 +21,7 @@ standalone plant context and a standalone scene-graph context whose pose input
 it fills from the plant on every :meth:`Robot.query_object` call.
 """
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import cast
@@ -39,13 +40,21 @@ from drake_collab._drake_guard import check_includes
 
 # models_path and register_package live in _packages (the cell module uses them without
 # importing this one) and are re-exported from here.
-from drake_collab._packages import models_path, register_package, register_packages
+from drake_collab._packages import (
+    models_path,
+    package_folders,
+    register_package,
+    register_packages,
+)
+from drake_collab._paths import not_a_file
 from drake_collab.exceptions import (
     FrameNotFoundError,
     InvalidInputError,
     RobotModelError,
+    shown,
 )
 from drake_collab.schema.cell import Cell
+from drake_collab.schema.model_files import ModelFileError, check_model_file, resolve_url
 from drake_collab.schema.robot_source import (
     _MODEL_SUFFIXES,
     SHIPPED_MODELS,
@@ -56,6 +65,7 @@ from drake_collab.schema.robot_source import (
 __all__ = [
     "Robot",
     "add_robot_model",
+    "check_robot",
     "load_robot",
     "models_path",
     "register_package",
@@ -73,7 +83,7 @@ def _build_robot(source: RobotSource, *, cell: Cell | None = None) -> "Robot":
     register_packages(parser.package_map(), source.packages)
     # An include cycle would crash Drake's parser: refused here first.
     check_includes(url, source.packages, kind="robot model", error=RobotModelError)
-    instance = _add_model(parser, url, base_frame=source.base_frame)
+    instance = _add_model(parser, url, base_frame=source.base_frame, packages=source.packages)
     if shipped is not None:
         _set_shipped_defaults(plant, instance, shipped)
     if cell is not None:
@@ -188,11 +198,13 @@ def _limits(
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{what} must be {n} numbers [{unit}], got {value!r}") from None
+        raise InvalidInputError(
+            f"{what} must be {n} numbers [{unit}], got {shown(value)}"
+        ) from None
     if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InvalidInputError(
             f"{what} must be {n} positive finite numbers [{unit}], one per joint "
-            f"({', '.join(joint_names)}), got {value!r}"
+            f"({', '.join(joint_names)}), got {shown(value)}"
         )
     return arr
 
@@ -276,6 +288,7 @@ class Robot:
         self.velocity_limits = np.array(
             [min(-j.velocity_lower_limits()[0], j.velocity_upper_limits()[0]) for j in joints]
         )
+        self._check_plant_limits()
         self.acceleration_limits = self._acceleration_limits(acceleration_limits)
         self.rest_posture = (
             self._default_rest()
@@ -300,7 +313,7 @@ class Robot:
             center = np.asarray(workspace_center, dtype=float)
             if center.shape != (3,) or not np.all(np.isfinite(center)):
                 raise InvalidInputError(
-                    f"workspace_center must be 3 finite numbers [m], got {workspace_center!r}"
+                    f"workspace_center must be 3 finite numbers [m], got {shown(workspace_center)}"
                 )
             self.workspace_center = center
 
@@ -369,6 +382,30 @@ class Robot:
                     "poses only its diagram knows: pass diagram= as well "
                     f"(Drake said: {err})"
                 ) from err
+
+    def _check_plant_limits(self) -> None:
+        """Every joint's position and velocity limits usable: no NaN, lower <= upper, speed > 0.
+
+        A zero velocity limit would make every speed ratio NaN (and a saved result
+        unreadable); a plant built in code is not checked by Drake's parsers.
+        """
+        where = (
+            f" (from {self.source.url})"
+            if self.source is not None and self.source.url
+            else (f" (robot '{self.name}')" if self.name else "")
+        )
+        for j, name in enumerate(self.joint_names):
+            lo, hi, v = self.lower_limits[j], self.upper_limits[j], self.velocity_limits[j]
+            if math.isnan(lo) or math.isnan(hi) or lo > hi:
+                raise RobotModelError(
+                    f"joint '{name}'{where}: position limits [{lo:g}, {hi:g}] [rad or m] must "
+                    "be numbers with lower <= upper"
+                )
+            if not v > 0:
+                raise RobotModelError(
+                    f"joint '{name}'{where}: velocity limit {v + 0.0:g} [rad/s or m/s] must be "
+                    "positive (set it with joint.set_velocity_limits, or leave it unlimited)"
+                )
 
     def _acceleration_limits(self, given: npt.ArrayLike | None) -> np.ndarray | None:
         if given is not None:
@@ -557,6 +594,31 @@ class Robot:
         )
 
 
+def check_robot(value: object, what: str = "robot") -> Robot:
+    """``value`` if it is a :class:`Robot`; else an error that says how to get one.
+
+    A robot's name (``"iiwa14"``) or a ``MultibodyPlant`` is a common slip where
+    a :class:`Robot` is needed: the message names :func:`load_robot` or
+    :meth:`Robot.from_plant`.
+    """
+    if isinstance(value, Robot):
+        return value
+    if isinstance(value, (str, Path)):
+        kind = "name" if isinstance(value, str) else "path"
+        raise InvalidInputError(
+            f"{what} must be a Robot, got the {kind} {str(value)!r}: load it with "
+            f"load_robot({str(value)!r})"
+        )
+    if isinstance(value, MultibodyPlant):
+        raise InvalidInputError(
+            f"{what} must be a Robot, got a MultibodyPlant: wrap it with "
+            "Robot.from_plant(plant, end_effector_frame=...)"
+        )
+    raise InvalidInputError(
+        f"{what} must be a Robot (from load_robot or Robot.from_plant), got {type(value).__name__}"
+    )
+
+
 # --------------------------------------------------------------------------- loading
 def _root_bodies(plant: MultibodyPlant, instance: ModelInstanceIndex) -> list[RigidBody]:
     children = {
@@ -565,17 +627,47 @@ def _root_bodies(plant: MultibodyPlant, instance: ModelInstanceIndex) -> list[Ri
     return [plant.get_body(b) for b in plant.GetBodyIndices(instance) if int(b) not in children]
 
 
-def _add_model(parser: Parser, url: str, *, base_frame: str | None) -> ModelInstanceIndex:
+def _check_model_file(url: str, packages: Mapping[str, str | Path] | None) -> None:
+    """Refuse the model file's bad limits and shapes before Drake parses it (and aborts).
+
+    Drake aborts the process on a URDF joint with lower > upper or a negative
+    velocity limit, and loads a zero velocity limit (every speed ratio is then
+    NaN); see :mod:`drake_collab.schema.model_files`.
+    """
+    folders = package_folders(packages)
+    path = resolve_url(url, folders)
+    if path is None:
+        return  # a package we do not have locally: Drake's parser reports it
+    reason = not_a_file(path)
+    if reason is not None:
+        if "://" in url and reason == "no such file":
+            return  # Drake's parser names the URL and the package
+        raise RobotModelError(
+            f"robot model file not found: {path}"
+            if reason == "no such file"
+            else f"robot model file {path} is {reason}"
+        )
+    try:
+        check_model_file(path, resolve=folders)
+    except ModelFileError as err:
+        raise RobotModelError(f"robot model {err}") from None
+
+
+def _add_model(
+    parser: Parser,
+    url: str,
+    *,
+    base_frame: str | None,
+    packages: Mapping[str, str | Path] | None = None,
+) -> ModelInstanceIndex:
     """Parse ``url`` with ``parser`` and weld its base (see :func:`add_robot_model`)."""
     plant = parser.plant()
+    _check_model_file(url, packages)
     try:
         if "://" in url:
             instances = parser.AddModelsFromUrl(url)
         else:
-            path = Path(url)
-            if not path.is_file():
-                raise RobotModelError(f"robot model file not found: {path}")
-            instances = parser.AddModels(file_name=str(path))
+            instances = parser.AddModels(file_name=str(Path(url)))
     except RuntimeError as err:
         raise RobotModelError(f"could not parse robot model {url}: {err}") from err
     instance = instances[0]
@@ -613,7 +705,7 @@ def add_robot_model(
     parser = Parser(plant)
     register_packages(parser.package_map(), packages)
     check_includes(url, packages, kind="robot model", error=RobotModelError)
-    return _add_model(parser, url, base_frame=base_frame)
+    return _add_model(parser, url, base_frame=base_frame, packages=packages)
 
 
 def _model_stem(url: str) -> str:

@@ -35,7 +35,9 @@ from drake_collab.io._common import (
     C_ZM,
     OnLongGap,
     PathLike,
+    check_flag,
     check_max_gap,
+    check_not_a_bad_link,
     check_rate,
     check_regular_file,
     default_on_long_gap,
@@ -44,6 +46,7 @@ from drake_collab.io._common import (
     wanted_names,
 )
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.workspace.plausibility import check_recording_scale
 
 __all__ = ["C3D_UNITS", "load_c3d"]
 
@@ -340,6 +343,20 @@ def _up_rotation(layout: _C3dLayout, y_up: bool | None, path: Path) -> np.ndarra
     return np.eye(3)
 
 
+def _check_unique(labels: list[str], wanted: Iterable[str], path: Path) -> None:
+    """Refuse a wanted label that two points share: one would shadow the other."""
+    wanted = set(wanted)
+    first: dict[str, int] = {}
+    for k, label in enumerate(labels):
+        if label in first and label in wanted:
+            raise DataFormatError(
+                f"two points are labelled {label!r} (points {first[label]} and {k} of "
+                "POINT:LABELS): which one is meant? Relabel one in the capture software",
+                path=path,
+            )
+        first.setdefault(label, k)
+
+
 def load_c3d(
     path: PathLike,
     markers: Iterable[str] | str | None = None,
@@ -366,12 +383,14 @@ def load_c3d(
     converted from POINT:UNITS (m, cm, mm) to metres.
     """
     path = Path(path)
+    check_not_a_bad_link(path)
     if not path.exists():
         raise FileNotFoundError(f"no such C3D file: {path}")
     if path.is_dir():
         raise DataFormatError("is a folder, not a C3D file", path=path)
     check_regular_file(path)
     max_gap = check_max_gap(max_gap)
+    y_up = check_flag(y_up, "y_up", allow_none=True)
     names = wanted_names(markers)
     policy = default_on_long_gap(on_long_gap, names)
     data = path.read_bytes()
@@ -401,6 +420,7 @@ def load_c3d(
                 f"markers: {name_list(labels, limit=60)}"
             )
         wanted = names
+    _check_unique(labels, wanted, path)
     R = _up_rotation(layout, y_up, path)
     xyz, invalid_points = _point_data(layout, data)  # (frames, points, 3), (frames, points)
     times = np.arange(layout.frames) / rate
@@ -416,6 +436,13 @@ def load_c3d(
             raise DataFormatError(f"marker {name!r} is never valid", path=path)
         p[invalid] = np.nan
         tracks[name] = (p, None)
+    if tracks:
+        check_recording_scale(
+            np.vstack([p for p, _ in tracks.values()]),
+            units=units,
+            what=str(path),
+            hint="the file's POINT:UNITS may be wrong: scale the positions by that factor",
+        )
     return filled_tracks(
         tracks, times, rate_hz=rate, max_gap=max_gap, on_long_gap=policy, kind="marker", path=path
     )

@@ -23,7 +23,10 @@ from drake_collab.exceptions import DataFormatError, InvalidInputError
 from drake_collab.io._common import (
     PathLike,
     check_different_bodies,
+    check_flag,
+    check_not_a_bad_link,
     checked_demo,
+    demo_checks_units,
     looks_like_motive,
     name_list,
     sniff_first_line,
@@ -44,6 +47,7 @@ _DEMO_SUFFIXES = ".npz, .csv, .c3d or .bvh"
 def is_motive_export(path: PathLike) -> bool:
     """True when ``path`` is a Motive CSV export (or legacy OptiTrack file), by its first line."""
     path = Path(path)
+    check_not_a_bad_link(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     return looks_like_motive(sniff_first_line(path))
@@ -92,6 +96,7 @@ def load_demo(
             file unit, or "auto" (inferred from the skeleton's height, with a warning).
     """
     path = Path(path)
+    check_flag(check_plausible, "check_plausible")
     suffix = path.suffix.lower()
     if suffix != ".bvh" and partner_file is not None:
         raise InvalidInputError(
@@ -138,7 +143,8 @@ def load_demo(
         if human is None or robot is None:
             raise InvalidInputError(f"{path} is a C3D file: pass human= and robot= marker names")
         check_different_bodies(human, robot, what="marker")
-        markers = load_c3d(path, markers=[human, robot], max_gap=max_gap, on_long_gap="raise")
+        with demo_checks_units():
+            markers = load_c3d(path, markers=[human, robot], max_gap=max_gap, on_long_gap="raise")
         try:
             demo = CollaborativeDemo.aligned(
                 markers[human],

@@ -15,6 +15,7 @@ import numpy.typing as npt
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_collab._files import atomic_write
+from drake_collab._paths import not_a_file
 from drake_collab._version import __version__
 from drake_collab.cost.breakdown import COST_TERMS, CostBreakdown
 from drake_collab.exceptions import ConfigError, DataFormatError, InvalidInputError
@@ -32,6 +33,10 @@ from drake_collab.motion.trajectory import Trajectory
 __all__ = ["PlacementResult", "VelocityCheck"]
 
 _FORMAT = "drake_collab.PlacementResult/1"
+# |q| [rad, or m for a prismatic joint] beyond this in a file is damage, not a posture.
+MAX_JOINT_VALUE = 100.0
+# A placed demonstration's coordinate [m] beyond this in a file is damage.
+MAX_POSITION = 1000.0
 _TERMS = ("total", "accuracy", "orientation", "human", "joints", "workspace")
 # Terms added later; files without them load with 0.
 _OPTIONAL_TERMS = tuple(t for t in COST_TERMS if t not in _TERMS)
@@ -148,7 +153,7 @@ class PlacementResult:
                 robot built in code).
         """
         from drake_collab.drake.retime import smooth_and_retime
-        from drake_collab.drake.robot import load_robot
+        from drake_collab.drake.robot import check_robot, load_robot
 
         if robot is None:
             if self.scenario is None or self.scenario.robot is None:
@@ -156,6 +161,7 @@ class PlacementResult:
                     "this result names no robot that can be rebuilt: pass robot="
                 )
             robot = load_robot(self.scenario.robot)
+        robot = check_robot(robot)
         if list(robot.joint_names) != list(self.joint_names):
             raise InvalidInputError(
                 f"robot '{robot.name}' has joints {robot.joint_names}, the result "
@@ -191,7 +197,8 @@ class PlacementResult:
         """(N, n) q̇ [rad/s] at the demonstrated timing (central differences)."""
         if len(self.times) < 2:
             return np.zeros_like(self.q)
-        return np.gradient(self.q, self.times, axis=0)
+        with np.errstate(over="ignore"):  # frames 1e199 s apart: speeds 0, not a warning
+            return np.gradient(self.q, self.times, axis=0)
 
     def velocity_check(self) -> VelocityCheck:
         """Max |q̇|/q̇_max per joint at the demonstrated timing, and the frames beyond 1."""
@@ -337,8 +344,10 @@ class PlacementResult:
         raises :class:`DataFormatError` naming the file and the entry.
         """
         path = Path(path)
-        if not path.is_file():
-            raise InvalidInputError(f"{path}: no such result file")
+        reason = not_a_file(path)
+        if reason is not None:
+            raise InvalidInputError(f"{path}: no such result file" if reason == "no such file"
+                                    else f"{path}: not a result file: {reason}")  # fmt: skip
         arrays = _read_npz(path)
         reader = _Entries(arrays, path)
         try:
@@ -367,6 +376,13 @@ class PlacementResult:
         joint_names = fields_.strings("joint_names")
         n = len(joint_names)
         q = reader.array("q", shape=(n_frames, n), finite=True)
+        if np.any(np.abs(q) > MAX_JOINT_VALUE):
+            frame, joint = (int(i[0]) for i in np.nonzero(np.abs(q) > MAX_JOINT_VALUE))
+            raise DataFormatError(
+                f"entry 'q': frame {frame}, joint {joint} is {q[frame, joint]:g} rad; no joint "
+                f"turns (or slides) beyond ±{MAX_JOINT_VALUE:g} rad (m)",
+                path=path,
+            )
         lower = reader.array("lower_limits", shape=(n,))
         upper = reader.array("upper_limits", shape=(n,))
         if np.any(np.isnan(lower)) or np.any(np.isnan(upper)) or np.any(lower > upper):
@@ -380,13 +396,36 @@ class PlacementResult:
         if np.any(position_error < 0):
             raise DataFormatError("entry 'position_error' must be >= 0 [m]", path=path)
         orientation_error = reader.array("orientation_error", shape=(n_frames,))
+        # NaN: position-only targets; never infinite or negative.
+        if np.any(np.isinf(orientation_error)) or np.any(orientation_error < 0):
+            raise DataFormatError(
+                "entry 'orientation_error' must be >= 0 and finite [rad] (NaN: not measured)",
+                path=path,
+            )
         reachable = reader.array("reachable", shape=(n_frames,), kind="b")
         clearances = {
             name: reader.array(name, shape=(n_frames,)) if name in arrays else None
             for name in ("clearance", "human_clearance")
         }
+        for name, values in clearances.items():
+            # +inf: nothing to be near in that frame; NaN or -inf is damage.
+            if values is not None and not np.all(np.isfinite(values) | (values == np.inf)):
+                raise DataFormatError(
+                    f"entry '{name}' holds NaN or -inf values [m] (first at frame "
+                    f"{int(np.flatnonzero(~(np.isfinite(values) | (values == np.inf)))[0])})",
+                    path=path,
+                )
         parts = {}
         for part_name in ("human", "robot"):
+            positions = reader.array(f"{part_name}_p", ndim=2, finite=True)
+            if np.any(np.abs(positions) > MAX_POSITION):
+                row = int(np.flatnonzero(np.any(np.abs(positions) > MAX_POSITION, axis=1))[0])
+                raise DataFormatError(
+                    f"entry '{part_name}_p': frame {row} is at "
+                    f"[{', '.join(f'{v:g}' for v in positions[row])}] m, beyond ±{MAX_POSITION:g} "
+                    "m of the robot",
+                    path=path,
+                )
             try:
                 parts[part_name] = Trajectory(
                     reader.array(f"{part_name}_t", ndim=1),

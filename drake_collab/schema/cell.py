@@ -53,8 +53,10 @@ from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.planning import RobotDiagramBuilder
 
 from drake_collab._drake_guard import check_includes
-from drake_collab._packages import register_packages
-from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError
+from drake_collab._packages import package_folders, register_packages
+from drake_collab._paths import not_a_file
+from drake_collab.exceptions import ConfigError, InvalidInputError, RobotModelError, shown
+from drake_collab.schema.model_files import ModelFileError, check_model_file
 
 __all__ = [
     "CELL_MODEL_NAME",
@@ -92,9 +94,9 @@ def _floats(where: str, value: Any, size: int) -> list[float]:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be {size} numbers, got {value!r}") from None
+        raise ConfigError(f"{where} must be {size} numbers, got {shown(value)}") from None
     if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{where} must be {size} finite numbers, got {value!r}")
+        raise ConfigError(f"{where} must be {size} finite numbers, got {shown(value)}")
     return [float(v) for v in arr]
 
 
@@ -102,10 +104,10 @@ def _number(where: str, value: Any, *, positive: bool = False) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be a number, got {value!r}") from None
+        raise ConfigError(f"{where} must be a number, got {shown(value)}") from None
     if not math.isfinite(number) or (positive and number <= 0):
         kind = "positive and finite" if positive else "finite"
-        raise ConfigError(f"{where} must be {kind}, got {value!r}")
+        raise ConfigError(f"{where} must be {kind}, got {shown(value)}")
     return number
 
 
@@ -706,9 +708,18 @@ class _Piece(NamedTuple):
 def _read_collision_geometry(
     path: Path, packages: Mapping[str, str | Path] | None, skip: Sequence[str], kind: str
 ) -> list[_Piece]:
-    if not path.is_file():
-        raise InvalidInputError(f"{kind} file not found: {path}")
+    reason = not_a_file(path)
+    if reason is not None:
+        raise InvalidInputError(
+            f"{kind} file not found: {path}" if reason == "no such file" else f"{path}: {reason}"
+        )
     check_includes(path, packages, kind=kind)  # (a cycle would crash Drake's parser)
+    try:
+        # Drake takes a zero or negative box size in an SDF for sdformat's default
+        # (a 1 m cube), and aborts on one in a URDF: read the numbers first.
+        check_model_file(path, resolve=package_folders(packages))
+    except ModelFileError as err:
+        raise InvalidInputError(str(err)) from None
     builder = RobotDiagramBuilder(time_step=0.0)
     parser = builder.parser()
     register_packages(parser.package_map(), packages)

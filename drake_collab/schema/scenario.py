@@ -40,8 +40,10 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform
 
 from drake_collab._files import atomic_write
-from drake_collab.exceptions import ConfigError, InvalidInputError
+from drake_collab._paths import not_a_file
+from drake_collab.exceptions import ConfigError, InvalidInputError, shown
 from drake_collab.geometry.placement import Placement, PlacementBounds
+from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
 from drake_collab.schema.choices import METHODS, Method
@@ -75,7 +77,7 @@ class BoundsConfig:
 
 def _pair(values: list[float]) -> tuple[float, float]:
     if len(values) != 2:
-        raise ConfigError(f"bounds need [lo, hi], got {values!r}")
+        raise ConfigError(f"bounds need [lo, hi], got {shown(values)}")
     return float(values[0]), float(values[1])
 
 
@@ -159,13 +161,13 @@ class Scenario:
             value = getattr(self, name)
             if not isinstance(value, kind):
                 raise ConfigError(
-                    f"{name} must be a {kind.__name__} section (a mapping), got {value!r}"
+                    f"{name} must be a {kind.__name__} section (a mapping), got {shown(value)}"
                 )
             value.validate()  # type: ignore[attr-defined]
         for name, kind in (("robot", RobotSource), ("cell", Cell), ("bounds", BoundsConfig)):
             value = getattr(self, name)
             if value is not None and not isinstance(value, kind):
-                raise ConfigError(f"{name} must be a mapping or null, got {value!r}")
+                raise ConfigError(f"{name} must be a mapping or null, got {shown(value)}")
         if self.robot is not None:
             self.robot.validate()
         if self.cell is not None:
@@ -184,19 +186,23 @@ class Scenario:
         }
         for name, (value, least) in counts.items():
             if not _is_int(value) or value < least:
-                raise ConfigError(f"{name} must be an integer >= {least}, got {value!r}")
+                raise ConfigError(f"{name} must be an integer >= {least}, got {shown(value)}")
         if self.seed >= 2**63:
             raise ConfigError(f"seed must be below 2**63, got {self.seed}")
         for name, least in (("workers", 1), ("keyframes", 2)):
             value = getattr(self, name)
             if value is not None and (not _is_int(value) or value < least):
-                raise ConfigError(f"{name} must be an integer >= {least} or null, got {value!r}")
+                raise ConfigError(
+                    f"{name} must be an integer >= {least} or null, got {shown(value)}"
+                )
         if not _is_real(self.z_offset) or not math.isfinite(self.z_offset):
-            raise ConfigError(f"z_offset must be a finite number [m], got {self.z_offset!r}")
+            raise ConfigError(f"z_offset must be a finite number [m], got {shown(self.z_offset)}")
         if self.x_center is not None:
             center = np.asarray(self.x_center, dtype=object)
             if center.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in center):
-                raise ConfigError(f"x_center must be 3 finite numbers [m], got {self.x_center!r}")
+                raise ConfigError(
+                    f"x_center must be 3 finite numbers [m], got {shown(self.x_center)}"
+                )
         if self.tool_offset is not None:
             self.tool_offset_transform()
         if not isinstance(self.check_plausible, bool):
@@ -204,12 +210,12 @@ class Scenario:
                 f"check_plausible must be true or false, got {self.check_plausible!r}"
             )
         if not isinstance(self.starts, list):
-            raise ConfigError(f"starts must be a list of [x, y, yaw], got {self.starts!r}")
+            raise ConfigError(f"starts must be a list of [x, y, yaw], got {shown(self.starts)}")
         for k, start in enumerate(self.starts):
             values = np.asarray(start, dtype=object)
             if values.shape != (3,) or not all(_is_real(v) and math.isfinite(v) for v in values):
                 raise ConfigError(
-                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {start!r}"
+                    f"starts[{k}] must be 3 finite numbers [x m, y m, yaw rad], got {shown(start)}"
                 )
         return self
 
@@ -231,9 +237,10 @@ class Scenario:
             X = self.tool_offset.GetDeterministicValue()
         except (RuntimeError, TypeError, ValueError) as err:
             raise ConfigError(f"tool_offset: {err}") from err
-        if not np.all(np.isfinite(X.GetAsMatrix4())):
-            raise ConfigError("tool_offset must be finite")
-        return X
+        try:
+            return rigid_transform(X)
+        except InvalidInputError as err:
+            raise ConfigError(str(err)) from None
 
     def placement_bounds(self) -> PlacementBounds | None:
         """The search box (None: the default box around the robot)."""
@@ -345,13 +352,98 @@ def _which_key(schema: type, text: str, err: BaseException) -> str:
 
 _Typed = TypeVar("_Typed")
 
+# A settings file nested deeper than this is not a settings file (and would make the
+# recursive YAML readers fail with a RecursionError).
+MAX_YAML_DEPTH = 64
+
+
+@dataclass
+class _Open:
+    """A YAML collection being read: where it is, and (a mapping) the keys seen so far."""
+
+    where: str
+    keys: dict[str, int] | None  # None: a sequence
+    expect_key: bool = True
+    key: str = ""
+    index: int = 0
+
+    def child(self) -> str:
+        """The place of the node that comes next in this collection."""
+        if self.keys is None:
+            return f"{self.where}[{self.index}]"
+        return f"{self.where}.{self.key}" if self.where else self.key
+
+
+def _check_yaml_structure(text: str, source: str, what: str) -> bool:
+    """Refuse duplicate keys (at any depth) and absurd nesting; return False for an empty file.
+
+    YAML readers keep the last of two equal keys without a word (``restarts: 1``
+    then ``restarts: 2`` is 2). PyYAML's event parser is not recursive, so this
+    runs on any text; the recursive readers run only after it.
+    """
+    stack: list[_Open] = []
+    nodes = 0
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                stack.pop()
+                continue
+            if not isinstance(event, yaml.NodeEvent):
+                continue
+            nodes += 1
+            line = event.start_mark.line + 1
+            where = ""
+            if stack:
+                parent = stack[-1]
+                if parent.keys is None:
+                    where = parent.child()
+                    parent.index += 1
+                elif parent.expect_key:
+                    parent.expect_key = False
+                    parent.key = event.value if isinstance(event, yaml.ScalarEvent) else "?"
+                    if isinstance(event, yaml.ScalarEvent) and event.value != "<<":
+                        if event.value in parent.keys:
+                            inside = f" (in '{parent.where}')" if parent.where else ""
+                            raise ConfigError(
+                                f"{source}: key '{event.value}'{inside} appears twice, on lines "
+                                f"{parent.keys[event.value]} and {line}; a YAML reader would "
+                                "silently keep the last one"
+                            )
+                        parent.keys[event.value] = line
+                else:
+                    where = parent.child()
+                    parent.expect_key = True
+            if isinstance(event, yaml.CollectionStartEvent):
+                if len(stack) >= MAX_YAML_DEPTH:
+                    raise ConfigError(
+                        f"{source}, line {line}: nested more than {MAX_YAML_DEPTH} levels deep; "
+                        f"a {what} is a few levels deep"
+                    )
+                mapping = isinstance(event, yaml.MappingStartEvent)
+                stack.append(_Open(where, {} if mapping else None))
+            elif nodes == 1 and isinstance(event, yaml.ScalarEvent):
+                # A document that is one scalar: null (`~`, `null`, nothing) is an empty file.
+                if event.value in ("", "~", "null", "Null", "NULL") and event.implicit[0]:
+                    nodes = 0
+    except yaml.YAMLError as err:
+        raise ConfigError(
+            f"{source}: not a valid {what}: YAML syntax error: {_one_line(err)}"
+        ) from err
+    return nodes > 0
+
 
 def parse_typed_yaml(text: str, schema: type[_Typed], *, source: str, what: str) -> _Typed:
     """``text`` read into the dataclass ``schema`` and validated (its ``validate()``).
 
     Errors are :class:`ConfigError` naming ``source`` and, where Drake's reader
-    does not say, the top-level key.
+    does not say, the top-level key. Duplicate keys and nesting deeper than
+    :data:`MAX_YAML_DEPTH` are refused; an empty (or comment-only) text is the
+    default ``schema()`` (every field is optional).
     """
+    if not isinstance(text, str):
+        raise ConfigError(f"{source}: expected YAML text, got {type(text).__name__}")
+    if not _check_yaml_structure(text, source, what):
+        text = "{}"
     try:
         value = yaml_load_typed(schema=schema, data=text)
     except Exception as err:  # noqa: BLE001 - Drake and PyYAML raise many kinds
@@ -365,8 +457,10 @@ def parse_typed_yaml(text: str, schema: type[_Typed], *, source: str, what: str)
 def load_typed_yaml(path: str | os.PathLike[str], schema: type[_Typed], *, what: str) -> _Typed:
     """A YAML file read into the dataclass ``schema`` and validated; errors name the file."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such {what}")
+    reason = not_a_file(path)
+    if reason is not None:
+        raise ConfigError(f"{path}: no such {what}" if reason == "no such file" else
+                          f"{path}: not a readable {what}: {reason}")  # fmt: skip
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
@@ -401,22 +495,7 @@ def as_transform(tool_offset: object) -> Transform:
     """A user's X_EH (RigidTransform, 4×4 array or schema Transform) as a schema Transform."""
     if isinstance(tool_offset, Transform):
         return tool_offset
-    try:
-        if isinstance(tool_offset, RigidTransform):
-            X = tool_offset
-        else:
-            matrix = np.asarray(tool_offset, dtype=float)
-            if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
-                raise InvalidInputError(
-                    f"tool_offset must be a RigidTransform or a finite 4×4 array, got shape "
-                    f"{matrix.shape}"
-                )
-            X = RigidTransform(matrix)
-    except (RuntimeError, TypeError, ValueError) as err:
-        if isinstance(err, InvalidInputError):
-            raise
-        raise InvalidInputError(f"tool_offset is not a rigid transform: {err}") from err
-    return Transform(X)
+    return Transform(rigid_transform(tool_offset))
 
 
 def as_starts(starts: object) -> list[list[float]]:
