@@ -77,7 +77,7 @@ def test_a_scenario_that_is_a_symlink_loop_says_so(tmp_path):
 
 
 def test_an_empty_sweep_file_says_what_it_lacks(tmp_path):
-    from drake_collab.sweep.runner import load_sweep
+    from drake_collab.sweep import load_sweep
 
     with pytest.raises(ConfigError, match=r"sweep\.yaml: the sweep has no jobs") as err:
         load_sweep(write(tmp_path, "# to do\n", "sweep.yaml"))
