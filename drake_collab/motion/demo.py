@@ -12,6 +12,7 @@ import copy
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -47,7 +48,7 @@ class CollaborativeDemo:
     human: Trajectory
     robot: Trajectory
     name: str = ""
-    metadata: Mapping | None = field(default=None)
+    metadata: Mapping[str, Any] | None = field(default=None)
     bodies: Mapping[str, Trajectory] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -108,7 +109,7 @@ class CollaborativeDemo:
         *,
         rate_hz: float | None = None,
         name: str = "",
-        metadata: Mapping | None = None,
+        metadata: Mapping[str, Any] | None = None,
         bodies: Mapping[str, Trajectory] | None = None,
     ) -> CollaborativeDemo:
         """Resample two parts with different time bases onto a grid over their overlap.
@@ -184,7 +185,7 @@ class CollaborativeDemo:
         human: Trajectory,
         robot: Trajectory,
         bodies: Mapping[str, Trajectory] | None = None,
-        metadata: Mapping | None = None,
+        metadata: Mapping[str, Any] | None = None,
     ) -> CollaborativeDemo:
         return CollaborativeDemo(
             human,

@@ -7,6 +7,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -180,7 +181,9 @@ class MultiTakeResult:
         )
 
     @staticmethod
-    def take_metadata(index: int, count: int, cost: CostBreakdown, best_restart: int) -> dict:
+    def take_metadata(
+        index: int, count: int, cost: CostBreakdown, best_restart: int
+    ) -> dict[str, Any]:
         """The metadata entry that ties take ``index`` of ``count`` to the others."""
         return {
             METADATA_KEY: {

@@ -8,7 +8,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -581,7 +581,7 @@ class _Entries:
 class _MetaFields:
     """Typed access to a result file's JSON record."""
 
-    def __init__(self, meta: dict, path: Path):
+    def __init__(self, meta: dict[str, Any], path: Path):
         self.meta, self.path = meta, path
 
     def _get(self, name: str) -> object:
