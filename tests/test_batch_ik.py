@@ -286,7 +286,7 @@ def test_unreachable_targets_give_the_nearest_point(iiwa, chains):
     reach = 0.42 + 0.40 + 0.126  # shoulder to flange, arm straight
     directions = np.array([[1.0, 0, 0], [0, -1.0, 0], [0.6, 0.6, 0.5]])
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    targets = iiwa.workspace_center + 2.0 * directions
+    targets = iiwa.x_center + 2.0 * directions
     result = solve_batch(chain, targets, None, config=SOFT)
     assert result.converged.all()
     np.testing.assert_allclose(result.position_error, 2.0 - reach, atol=0.01)
@@ -296,7 +296,7 @@ def test_unreachable_targets_give_the_nearest_point(iiwa, chains):
         assert result.position_error[k] == pytest.approx(drake.position_error, abs=0.01)
     # With an orientation too: the same compromise as Drake's soft IK.
     R_target = RollPitchYaw(0.3, -0.5, 1.0).ToRotationMatrix()
-    target = iiwa.workspace_center + np.array([0.5, 1.5, 0.8])
+    target = iiwa.x_center + np.array([0.5, 1.5, 0.8])
     batched = solve_batch(chain, target[None], R_target.matrix()[None], config=SOFT)
     drake = solve_ik(iiwa, RigidTransform(R_target, target), config=SOFT)
     f_drake = _drake_objective(iiwa, drake.q, target, R_target.matrix())
@@ -310,7 +310,7 @@ def test_answers_stay_inside_the_limits(chains):
     robot, chain = chains["iiwa"]
     rng = np.random.default_rng(6)
     num = 60
-    targets = rng.uniform(-1.5, 1.5, (num, 3)) + robot.workspace_center
+    targets = rng.uniform(-1.5, 1.5, (num, 3)) + robot.x_center
     R = Rotation.random(num, random_state=6).as_matrix()
     # Seeds far outside the limits are clipped in before the first step.
     q0 = rng.uniform(-6, 6, (num, 7))

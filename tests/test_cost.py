@@ -74,7 +74,7 @@ def test_terms_match_a_hand_computation(iiwa, workspace_model):
     omega = (hi - lo) / 2
     delta = np.minimum(b.ik.q - lo, hi - b.ik.q)
     assert b.joints == pytest.approx(0.3 * np.sum(((omega - delta) / omega) ** 2))
-    center = iiwa.workspace_center
+    center = iiwa.x_center
     assert b.workspace == pytest.approx(0.9 * np.sum((placed.robot.positions - center) ** 2))
     d = workspace_model.mahalanobis(x_star[None])[0]
     assert d > 1.8 and b.comfort == pytest.approx(1e4 * (d - 1.8) ** 2)

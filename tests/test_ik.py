@@ -42,7 +42,7 @@ def test_joint_limits_are_never_exceeded(iiwa):
 
 
 def test_far_target_soft_gives_nearest_point_constrained_fails(iiwa):
-    shoulder = iiwa.workspace_center
+    shoulder = iiwa.x_center
     reach = 0.42 + 0.40 + 0.126  # shoulder to flange, arm straight
     target = shoulder + np.array([2.0, 0.0, 0.0])
     soft = solve_ik(iiwa, target, config=IkConfig(mode="soft"))

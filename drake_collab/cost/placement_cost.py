@@ -170,7 +170,7 @@ class PlacementCost:
             tolerance [rad], damping, path repair; default ``BatchIkConfig()``).
         tool_offset: X_EH, the demonstrated wrist frame H in the robot's
             end-effector frame E (default: H = E).
-        x_center: p_W [m] of the workspace centre (default: ``robot.workspace_center``).
+        x_center: p_W [m] of the workspace centre (default: ``robot.x_center``).
         z_offset: fixed height [m] added to the demonstration (demo table vs cell
             table); never optimised.
         cell: the cell whose geometry the arm keeps clear of (None: no cell).
@@ -212,7 +212,7 @@ class PlacementCost:
             )
         self.batch_config = (batch_config or BatchIkConfig()).validate()
         self.tool_offset = None if tool_offset is None else rigid_transform(tool_offset)
-        center = robot.workspace_center if x_center is None else np.asarray(x_center, float)
+        center = robot.x_center if x_center is None else np.asarray(x_center, float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {shown(x_center)}")
         self.x_center = center

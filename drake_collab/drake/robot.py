@@ -231,8 +231,9 @@ class Robot:
             when unknown (the plant's joints have no finite acceleration limits).
         rest_posture: the posture IK is regularised towards [rad]: the joints' default
             positions in the plant, at least a tenth of the range inside the limits.
-        workspace_center: p_W of the workspace centre [m] (default: the shoulder,
-            the origin of the second joint's frame, which lies on that joint's axis).
+        x_center: p_W of the workspace centre [m], the paper's x_center (default: the
+            shoulder, the origin of the second joint's frame, which lies on that joint's
+            axis); ``workspace_center`` is the same array (its earlier name).
         name: a short name for summaries.
         source: how to rebuild the robot (:class:`RobotSource`), or None for a user's plant.
         cell: the :class:`~drake_collab.schema.cell.Cell` whose geometry is in the robot's
@@ -247,7 +248,7 @@ class Robot:
         plant_context: Context | None = None,
         model_instance: ModelInstanceIndex | None = None,
         rest_posture: npt.ArrayLike | None = None,
-        workspace_center: npt.ArrayLike | None = None,
+        x_center: npt.ArrayLike | None = None,
         name: str = "",
         scene_graph: SceneGraph | None = None,
         diagram: Diagram | None = None,
@@ -303,19 +304,24 @@ class Robot:
                 f"limits [{np.round(self.lower_limits, 4).tolist()}, "
                 f"{np.round(self.upper_limits, 4).tolist()}]"
             )
-        if workspace_center is None:
+        if x_center is None:
             shoulder = joints[1] if len(joints) > 1 else joints[0]
             self.set_positions(self.rest_posture)
-            self.workspace_center = (
+            self.x_center = (
                 shoulder.frame_on_child().CalcPoseInWorld(self._context).translation().copy()
             )
         else:
-            center = np.asarray(workspace_center, dtype=float)
+            center = np.asarray(x_center, dtype=float)
             if center.shape != (3,) or not np.all(np.isfinite(center)):
                 raise InvalidInputError(
-                    f"workspace_center must be 3 finite numbers [m], got {shown(workspace_center)}"
+                    f"x_center must be 3 finite numbers [m], got {shown(x_center)}"
                 )
-            self.workspace_center = center
+            self.x_center = center
+
+    @property
+    def workspace_center(self) -> np.ndarray:
+        """The earlier name of :attr:`x_center` (p_W of the workspace centre [m])."""
+        return self.x_center
 
     def _setup_contexts(
         self,
@@ -430,7 +436,7 @@ class Robot:
         plant_context: Context | None = None,
         model_instance: ModelInstanceIndex | None = None,
         rest_posture: npt.ArrayLike | None = None,
-        workspace_center: npt.ArrayLike | None = None,
+        x_center: npt.ArrayLike | None = None,
         name: str = "",
         acceleration_limits: npt.ArrayLike | None = None,
         source: RobotSource | None = None,
@@ -458,7 +464,7 @@ class Robot:
                 this model instance.
             rest_posture: posture [rad] IK is regularised towards (default: the
                 joints' default positions, clipped a tenth of the range inside the limits).
-            workspace_center: p_W [m] of the workspace centre (default: the shoulder).
+            x_center: p_W [m] of the workspace centre (default: the shoulder).
             name: a short name for summaries (default: the model instance's name,
                 else the end-effector frame's).
             acceleration_limits: |q̈| limits [rad/s²], one per joint (default: the
@@ -474,7 +480,7 @@ class Robot:
             plant_context=plant_context,
             model_instance=model_instance,
             rest_posture=rest_posture,
-            workspace_center=workspace_center,
+            x_center=x_center,
             name=name,
             scene_graph=scene_graph,
             diagram=diagram,

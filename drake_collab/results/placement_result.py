@@ -124,8 +124,14 @@ class PlacementResult:
 
     # ------------------------------------------------------------------ views
     @property
-    def all_reachable(self) -> bool:
+    def all_reached(self) -> bool:
+        """Every frame reached (within the IK's tolerances), as ``MultiTakeResult.all_reached``."""
         return bool(np.all(self.reachable))
+
+    @property
+    def all_reachable(self) -> bool:
+        """The earlier name of :attr:`all_reached`."""
+        return self.all_reached
 
     @property
     def joint_margin(self) -> np.ndarray:
@@ -629,7 +635,7 @@ def warn_unreachable(result: PlacementResult) -> None:
     """Warn, once, that the best placement leaves frames unreached."""
     from drake_collab.exceptions import PlacementWarning
 
-    if not result.all_reachable:
+    if not result.all_reached:
         missed = np.flatnonzero(~result.reachable)
         name = result.placed_demo.name
         warnings.warn(

@@ -68,7 +68,7 @@ def default_bounds(
     """
     demos = [demo] if isinstance(demo, CollaborativeDemo) else list(demo)
     extent = max(float(np.max(np.linalg.norm(d.robot.positions[:, :2], axis=1))) for d in demos)
-    base = robot.workspace_center[:2]
+    base = robot.x_center[:2]
     tool = 0.0 if tool_offset is None else float(np.linalg.norm(tool_offset.translation()))
     return PlacementBounds.around(reach=robot.reach() + tool, extent=extent, center=base)
 
