@@ -317,7 +317,7 @@ def _converted(name: str, value: object) -> object:
     if name == "x_center":
         center = np.asarray(value, dtype=float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
-            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {value!r}")
+            raise InvalidInputError(f"x_center must be 3 finite numbers [m], got {shown(value)}")
         return center.tolist()
     if name == "starts":
         return as_starts(value)
@@ -510,11 +510,11 @@ def as_starts(starts: object) -> list[list[float]]:
         try:
             theta = np.asarray(values, dtype=float)
         except (TypeError, ValueError) as err:
-            raise InvalidInputError(f"starts[{k}] is not (x, y, yaw): {start!r}") from err
+            raise InvalidInputError(f"starts[{k}] is not (x, y, yaw): {shown(start)}") from err
         if theta.shape != (3,) or not np.all(np.isfinite(theta)):
             raise InvalidInputError(
                 f"starts[{k}] must be a Placement or 3 finite numbers (x [m], y [m], yaw [rad]), "
-                f"got {start!r}"
+                f"got {shown(start)}"
             )
         out.append(theta.tolist())
     return out

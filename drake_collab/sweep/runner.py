@@ -78,7 +78,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from drake_collab.exceptions import DrakeCollabError, InvalidInputError
+from drake_collab.exceptions import DrakeCollabError, InvalidInputError, shown
 from drake_collab.sweep.analysis import RobustGroup, compare_with_takes
 from drake_collab.sweep.cluster import check_client, connect, cores, run_tasks, workers_of
 from drake_collab.sweep.folder import claim, remove_temporaries
@@ -251,7 +251,7 @@ def run_sweep(  # noqa: C901 (its phases share state through closures)
         if client is not None:
             raise InvalidInputError("n_workers sizes the local cluster: do not pass it with client")
         if not isinstance(n_workers, int) or isinstance(n_workers, bool) or n_workers < 1:
-            raise InvalidInputError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+            raise InvalidInputError(f"n_workers must be an integer >= 1, got {shown(n_workers)}")
     if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
         raise InvalidInputError(f"retries must be an integer >= 0, got {retries!r}")
     if not isinstance(robust, bool):
