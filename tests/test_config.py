@@ -166,6 +166,10 @@ def test_overrides_are_scenario_fields_checked_by_name():
         base.with_overrides(restart=2)
     with pytest.raises(ConfigError, match="given twice"):
         base.with_overrides(ik=IkConfig(mode="soft"), ik_config=IkConfig(mode="soft"))
+    # A None alias is no second value, in either order.
+    soft = IkConfig(mode="soft", position_weight=7.0)
+    assert base.with_overrides(ik=soft, ik_config=None).ik.position_weight == 7.0
+    assert base.with_overrides(ik_config=None, ik=soft).ik.position_weight == 7.0
 
 
 def test_optimize_placement_names_an_unknown_override(iiwa):
@@ -176,3 +180,17 @@ def test_optimize_placement_names_an_unknown_override(iiwa):
     model.fit(synthetic.workspace_recording(Cell.table_left(), num_points=100, seed=0))
     with pytest.raises(ConfigError, match="no field 'max_iteration'"):
         optimize_placement(demo, model, robot=iiwa, max_iteration=3)
+
+
+def test_a_robot_source_as_robot_sets_the_scenarios_robot(iiwa):
+    from drake_collab import HumanWorkspaceModel, RobotSource, optimize_placement, synthetic
+
+    demo = synthetic.handover(seed=0)
+    demo = demo.resample_at(np.linspace(demo.times[0], demo.times[-1], 4))
+    model = HumanWorkspaceModel(n_components=1, random_state=0)
+    model.fit(synthetic.workspace_recording(Cell.table_left(), num_points=100, seed=0))
+    result = optimize_placement(
+        demo, model, robot=RobotSource(name="lwr4"), restarts=1, max_iterations=0,
+        keyframes=None, workers=1, progress=False,
+    )  # fmt: skip
+    assert result.scenario.robot.name == "lwr4" and result.robot_name == "lwr4"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
@@ -410,6 +411,13 @@ def test_empty_missing_and_binary_files(tmp_path):
     (tmp_path / "bin.bvh").write_bytes(b"HIERARCHY\x00\x01")
     with pytest.raises(DataFormatError, match="NUL bytes"):
         read_bvh(tmp_path / "bin.bvh")
+    # A FIFO would block the read, a symlink loop is no missing file: both named.
+    os.mkfifo(tmp_path / "pipe.bvh")
+    with pytest.raises(DataFormatError, match="FIFO"):
+        read_bvh(tmp_path / "pipe.bvh")
+    os.symlink(tmp_path / "loop.bvh", tmp_path / "loop.bvh")
+    with pytest.raises(DrakeCollabError, match="symlink loop"):
+        read_bvh(tmp_path / "loop.bvh")
 
 
 def test_huge_offsets_are_named_not_infinite(tmp_path):
@@ -679,6 +687,12 @@ def test_wrist_speed_spikes_are_named_with_their_frames(tmp_path):
     assert "the human wrist ('bob/RHand') moves faster than 5 m/s" in message
     assert "frames 40–89" in message and "despike=True" in message
     assert demo.num_frames == 120  # only a warning: the data are as the files say
+
+
+def test_despike_must_be_a_flag(tmp_path):
+    a, b = two_people(tmp_path)
+    with pytest.raises(DrakeCollabError, match="despike"):
+        load_demo(a, partner_file=b, length_unit="cm", despike="no")  # type: ignore[arg-type]
 
 
 def test_despike_cuts_the_start_and_interpolates_inside(tmp_path):

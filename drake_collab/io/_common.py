@@ -530,7 +530,7 @@ def checked_demo(
     The unit check raises DataFormatError naming the file; speed spikes, copied
     tracks and odd heights are PlausibilityWarnings naming it.
     """
-    if despike:
+    if check_flag(despike, "despike"):
         try:
             demo = despiked_demo(demo, source=os.fspath(path))
         except InvalidInputError as e:

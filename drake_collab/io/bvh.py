@@ -74,7 +74,9 @@ from drake_collab.exceptions import DataFormatError, InvalidInputError, Plausibi
 from drake_collab.io._common import (
     C_ZM,
     PathLike,
+    check_not_a_bad_link,
     check_rate,
+    check_regular_file,
     checked_demo,
     length_scale,
     name_list,
@@ -554,10 +556,12 @@ def _motion_header(lines: list[str], start: int, path: Path) -> tuple[int, float
 
 
 def _text_lines(path: Path) -> list[str]:
+    check_not_a_bad_link(path)  # a symlink loop is not "no such file"
     if not path.exists():
         raise FileNotFoundError(f"no such BVH file: {path}")
     if path.is_dir():
         raise DataFormatError("is a folder, not a BVH file", path=path)
+    check_regular_file(path)  # a FIFO would block the read
     data = path.read_bytes()
     if not data.strip():
         raise DataFormatError(

@@ -124,7 +124,8 @@ class Scenario:
 
     Every field can be given to :func:`~drake_collab.optimize_placement` by name as an
     override (``optimize_placement(demo, model, scenario, restarts=4, cell=cell)``); the
-    rules are those of :meth:`with_overrides`.
+    rules are those of :meth:`with_overrides`. ``robot=`` there takes a built
+    :class:`~drake_collab.Robot` or, for this field, a :class:`RobotSource`.
     """
 
     robot: RobotSource | None = field(default_factory=RobotSource)
@@ -272,10 +273,10 @@ class Scenario:
                     + (f" (did you mean {close[0]!r}?)" if close else "")
                     + f"; its fields are {', '.join(sorted(known))}"
                 )
-            if key in given:
-                raise ConfigError(f"{key!r} given twice (as {name!r} too)")
             if value is None and key != "keyframes":
                 continue
+            if key in given:
+                raise ConfigError(f"{key!r} given twice (as {name!r} too)")
             given[key] = _converted(key, value)
         return replace(self, **given)  # type: ignore[arg-type]
 

@@ -35,6 +35,7 @@ from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.results.multi_take import MultiTakeResult
 from drake_collab.results.placement_result import PlacementResult, warn_unreachable
+from drake_collab.schema.robot_source import RobotSource
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.answer import (
     Found,
@@ -112,7 +113,9 @@ def _check_inputs(workspace_model: object, callback: object) -> None:
 
 
 def _problem(
-    scenario: Scenario | Robot | None, robot: Robot | None, overrides: dict[str, Any]
+    scenario: Scenario | Robot | None,
+    robot: Robot | RobotSource | None,
+    overrides: dict[str, Any],
 ) -> tuple[Scenario, Robot | None]:
     """The scenario with the overrides applied (validated, canonical), and the robot given."""
     if isinstance(scenario, Robot):
@@ -120,6 +123,12 @@ def _problem(
         if robot is not None:
             raise InvalidInputError("a Robot given twice: as the third argument and as robot=")
         scenario, robot = None, scenario
+    if isinstance(robot, RobotSource):
+        # The scenario's robot field by its own name: the robot is then loaded from it.
+        if "robot" in overrides:
+            raise InvalidInputError("robot given twice")
+        overrides = {**overrides, "robot": robot}
+        robot = None
     base = Scenario() if scenario is None else scenario
     if not isinstance(base, Scenario):
         raise InvalidInputError(f"scenario must be a Scenario, got {type(base).__name__}")
@@ -135,7 +144,7 @@ def optimize_placement(
     workspace_model: WorkspaceDensity | None = None,
     scenario: Scenario | Robot | None = None,
     *,
-    robot: Robot | None = None,
+    robot: Robot | RobotSource | None = None,
     terms: Sequence[CostTerm] = (),
     callback: PlacementCallback | None = None,
     progress: bool = True,
@@ -149,7 +158,7 @@ def optimize_placement(
     workspace_model: WorkspaceDensity | None = None,
     scenario: Scenario | Robot | None = None,
     *,
-    robot: Robot | None = None,
+    robot: Robot | RobotSource | None = None,
     terms: Sequence[CostTerm] = (),
     callback: PlacementCallback | None = None,
     progress: bool = True,
@@ -162,7 +171,7 @@ def optimize_placement(
     workspace_model: WorkspaceDensity | None = None,
     scenario: Scenario | Robot | None = None,
     *,
-    robot: Robot | None = None,
+    robot: Robot | RobotSource | None = None,
     terms: Sequence[CostTerm] = (),
     callback: PlacementCallback | None = None,
     progress: bool = True,

@@ -76,6 +76,7 @@ __all__ = [
     "check_copies",
     "check_demo",
     "check_recording",
+    "check_recording_scale",
     "check_scale",
     "check_statures",
     "check_workspace_points",
