@@ -312,11 +312,8 @@ def run_sweep(  # noqa: C901 (its phases share state through closures)
                     record(task, replace(done_job, status="computed"))
         for job in jobs:
             row = rows[job.name]
-            {
-                "computed": summary.computed,
-                "skipped": summary.skipped,
-                "failed": summary.failed,
-            }.get(row.status, summary.not_run).append(job.name)
+            _tally(row.status, summary.computed, summary.skipped, summary.failed,
+                   summary.not_run).append(job.name)  # fmt: skip
             if row.status == "failed":
                 summary.errors[job.name] = row.error or ""
         summary.rows = ordered_rows()
@@ -326,11 +323,8 @@ def run_sweep(  # noqa: C901 (its phases share state through closures)
             summary.robust_rows = []
             for group in groups:
                 group_row = robust_rows[group.name]
-                {
-                    "computed": summary.robust_computed,
-                    "skipped": summary.robust_skipped,
-                    "failed": summary.robust_failed,
-                }.get(group_row.status, summary.robust_not_run).append(group.name)
+                _tally(group_row.status, summary.robust_computed, summary.robust_skipped,
+                       summary.robust_failed, summary.robust_not_run).append(group.name)  # fmt: skip
                 if group_row.status == "failed":
                     summary.robust_errors[group.name] = group_row.error or ""
                 missing = left_out(group, unprepared)
@@ -407,6 +401,17 @@ def run_sweep(  # noqa: C901 (its phases share state through closures)
             summary.robust_rows, loaded = _load_robust(out, summary.robust_rows)
         summary.index_html = write_report(summary.rows, out, robust=loaded)
     return summary
+
+
+def _tally(
+    status: str,
+    computed: list[str],
+    skipped: list[str],
+    failed: list[str],
+    not_run: list[str],
+) -> list[str]:
+    """The summary's list a task of ``status`` is counted in (any other status: not run)."""
+    return {"computed": computed, "skipped": skipped, "failed": failed}.get(status, not_run)
 
 
 def _load_robust(
