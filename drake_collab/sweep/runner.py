@@ -323,8 +323,10 @@ def run_sweep(  # noqa: C901 (its phases share state through closures)
             summary.robust_rows = []
             for group in groups:
                 group_row = robust_rows[group.name]
-                _tally(group_row.status, summary.robust_computed, summary.robust_skipped,
-                       summary.robust_failed, summary.robust_not_run).append(group.name)  # fmt: skip
+                counted = _tally(group_row.status, summary.robust_computed,
+                                 summary.robust_skipped, summary.robust_failed,
+                                 summary.robust_not_run)  # fmt: skip
+                counted.append(group.name)
                 if group_row.status == "failed":
                     summary.robust_errors[group.name] = group_row.error or ""
                 missing = left_out(group, unprepared)
