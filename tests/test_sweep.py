@@ -552,6 +552,8 @@ def test_a_scheduler_that_does_not_answer_fails_soon_naming_it(inputs, tmp_path)
 def test_a_scheduler_file_names_the_scheduler(client, tmp_path):
     from drake_collab.sweep.cluster import check_client, connect, workers_of
 
+    # The module's cluster is shared: a test before this one restarts its workers.
+    client.wait_for_workers(2, timeout=120)
     file = tmp_path / "scheduler.json"
     file.write_text(f'{{"address": "{client.scheduler.address}"}}')
     with connect(check_client(str(file)), 1) as connected:
