@@ -38,7 +38,7 @@ import os
 import time
 import warnings
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -58,19 +58,20 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_collab import (
+    BatchIkConfig,
     ClearanceConfig,
-    CollaborativeDemo,
-    CostWeights,
-    HumanWorkspaceModel,
     InvalidInputError,
     Placement,
     PlacementWarning,
+    Scenario,
     Trajectory,
     load_robot,
     optimize_placement,
 )
 from drake_collab.drake.clearance import robot_bodies
+from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.robot_source import RobotSource
+from drake_collab.schema.solvers import placement_ik_config
 
 # --------------------------------------------------------------------------- B*'s protocol
 LENGTHS = (2, 4, 8, 16, 32, 64)
@@ -423,59 +424,54 @@ def generate_paths(robot, name: str, length: int, count: int, seed: int = 0) -> 
 
 
 # --------------------------------------------------------------------------- our placement
-_API: dict[str, str] = {}
+CRITERIA_SETS = ("bstar", "shipped")
 
 
-def _dummy_demo(path: Trajectory) -> tuple[CollaborativeDemo, HumanWorkspaceModel]:
-    """Today's API needs a human part: a copy of the path 3 m away, and a trivial model."""
-    human = Trajectory(path.times, path.positions + [3.0, 0.0, 0.0])
-    demo = CollaborativeDemo(human, path, name="bstar path")
-    start = human.positions[0, :2]
-    points = np.random.default_rng(0).normal(start, 0.05, size=(200, 2))
-    model = HumanWorkspaceModel(n_components=1, random_state=0).fit(points)
-    return demo, model
+def bstar_scenario(restarts: int, seed: int) -> Scenario:
+    """Our search set to aim at B*'s criteria, not the project's defaults.
 
-
-def place(path: Trajectory, robot, seed: int, *, restarts: int = 4) -> tuple[Placement, np.ndarray]:
-    """Our placement θ of the tool path and the joint path q (N, n) there.
-
-    Uses the robot-only API ``optimize_placement(task: Trajectory, robot=...)`` when it
-    exists; else today's API with a dummy human part (weights human = comfort = 0, no
-    human clearance, no plausibility check). The first call decides, and says which.
+    B* asks for joint limits only (no margin: its paths are drawn right up to the
+    limits), a 5 cm self distance, ≈ 0.57° and 1 mm per log6 component (so 0.5° and
+    0.8 mm here, a little inside); the smooth path IK keeps the redundant arm's
+    self-motion along the path, which is what keeps its joint steps small.
     """
+    ik = replace(
+        placement_ik_config(),
+        joint_margin=0.0,
+        position_tolerance=0.8e-3,
+        orientation_tolerance=math.radians(0.5),
+        position_weight=1.0e6,
+        orientation_weight=1.0e4,
+    )
+    return Scenario(
+        robot=None,
+        ik=ik,
+        batch=BatchIkConfig(smoothness=0.1, step_bound=0.95 * MAX_STEP, step_weight=1.0e5),
+        clearance=ClearanceConfig(self_margin=SAFE_DISTANCE),
+        requirements=RequirementsConfig(joint_margin=0.0),
+        restarts=restarts,
+        seed=seed,
+    )
+
+
+def place(
+    path: Trajectory, robot, seed: int, *, restarts: int = 4, criteria: str = "bstar"
+) -> tuple[Placement, np.ndarray]:
+    """Our placement θ of the tool path and the joint path q (N, n) there, by the
+    robot-only ``optimize_placement(task: Trajectory, robot=...)``: with the project's
+    shipped settings (``criteria="shipped"``) or set to B*'s criteria
+    (:func:`bstar_scenario`)."""
+    if criteria not in CRITERIA_SETS:
+        raise ValueError(f"criteria must be one of {CRITERIA_SETS}, got {criteria!r}")
     with warnings.catch_warnings():
         # The search warns of unreached frames and unmet requirements; the referee judges.
         warnings.simplefilter("ignore", PlacementWarning)
-        return _place(path, robot, seed, restarts)
-
-
-def _place(path: Trajectory, robot, seed: int, restarts: int) -> tuple[Placement, np.ndarray]:
-    common = dict(robot=robot, restarts=restarts, seed=seed, progress=False)
-    if _API.get("which") != "demo":
-        try:
-            result = optimize_placement(path, **common)  # type: ignore[call-overload]
-        except (InvalidInputError, TypeError) as err:
-            if "which" in _API:
-                raise
-            _API["which"] = "demo"
-            print(
-                "placement API: optimize_placement(CollaborativeDemo) with a dummy human part "
-                f"(the Trajectory call was refused: {type(err).__name__}: {str(err)[:90]})"
-            )
+        if criteria == "shipped":
+            result = optimize_placement(path, robot=robot, restarts=restarts, seed=seed,
+                                        progress=False)  # fmt: skip
         else:
-            if "which" not in _API:
-                _API["which"] = "trajectory"
-                print("placement API: optimize_placement(Trajectory, robot=...)")
-            return result.theta, np.asarray(result.q)
-    demo, model = _dummy_demo(path)
-    result = optimize_placement(
-        demo,
-        model,
-        weights=CostWeights(human=0.0, comfort=0.0),
-        clearance=ClearanceConfig(human=False),
-        check_plausible=False,
-        **common,
-    )
+            result = optimize_placement(path, robot=robot, scenario=bstar_scenario(restarts, seed),
+                                        progress=False)  # fmt: skip
     return result.theta, np.asarray(result.q)
 
 
@@ -503,6 +499,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--robots", nargs="*", default=None, help="names (default: all found)")
     parser.add_argument("--restarts", type=int, default=None, help="default 4 (--quick: 2)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--criteria", choices=CRITERIA_SETS, default="bstar",
+        help="our search aimed at B*'s criteria (default) or with the shipped settings",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     count = args.paths or (2 if args.quick else 100)
     lengths = tuple(args.lengths or (QUICK_LENGTHS if args.quick else LENGTHS))
@@ -510,7 +510,8 @@ def main(argv=None) -> dict:
     robots = load_robots(args.robots)
     print(
         f"B* protocol: {count} paths x lengths {list(lengths)} x robots {list(robots)}, "
-        f"{restarts} restarts, seed {args.seed}; load {os.getloadavg()[0]:.2f} "
+        f"{restarts} restarts, seed {args.seed}, criteria {args.criteria}; "
+        f"load {os.getloadavg()[0]:.2f} "
         f"on {os.cpu_count()} CPUs"
     )
     table: dict[str, dict[str, Any]] = {}
@@ -525,7 +526,8 @@ def main(argv=None) -> dict:
             records = []
             for i, bp in enumerate(paths):
                 t0 = time.perf_counter()
-                theta, q = place(bp.tool, robot, seed=args.seed + i, restarts=restarts)
+                theta, q = place(bp.tool, robot, seed=args.seed + i, restarts=restarts,
+                                 criteria=args.criteria)  # fmt: skip
                 seconds = time.perf_counter() - t0
                 checks = referee(robot, theta, q, bp.tool)
                 records.append(
@@ -560,11 +562,10 @@ def main(argv=None) -> dict:
     per_criterion = {c: sum(r["failures"][c] for r in all_records) for c in CRITERIA}
     print(
         f"overall success {100 * overall:.1f} %; failures by criterion {per_criterion}; "
-        f"path generation {generation_s:.1f} s, total {total_s:.1f} s; "
-        f"placement API: {_API.get('which')}"
+        f"path generation {generation_s:.1f} s, total {total_s:.1f} s"
     )
     figures = {
-        "api": _API.get("which"),
+        "criteria": args.criteria,
         "paths": count,
         "lengths": list(lengths),
         "restarts": restarts,

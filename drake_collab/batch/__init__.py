@@ -36,6 +36,9 @@ Modules, one concept each:
   :func:`solve_trajectory_batch` (a path as positions + (w, x, y, z)
   quaternions, like :func:`drake_collab.solve_trajectory_ik`); :class:`BatchIkResult`.
 * ``path``: :func:`solve_path_batch`, a path kept on one IK branch (branch repair).
+* ``smooth``: :func:`solve_smooth_path`, a path's frames solved together with a
+  smoothness term (and optionally a hinge on each joint's step), banded Newton
+  steps; :class:`PathCoupling` couples the per-frame sensitivities.
 * ``sensitivities``: :func:`ik_sensitivities` differentiates the soft-IK
   optimum q*(p*, R*) with respect to the target (implicit differentiation of
   ∇f = 0 with the exact Hessian), for analytic gradients of costs built on IK
@@ -52,6 +55,7 @@ batch-first.
 from drake_collab.batch.chain import KinematicChain
 from drake_collab.batch.path import solve_path_batch
 from drake_collab.batch.sensitivities import IkSensitivities, ik_sensitivities
+from drake_collab.batch.smooth import PathCoupling, solve_smooth_path
 from drake_collab.batch.solve import BatchIkResult, solve_batch, solve_trajectory_batch
 from drake_collab.schema.batch_ik import BatchIkConfig
 
@@ -60,8 +64,10 @@ __all__ = [
     "BatchIkResult",
     "IkSensitivities",
     "KinematicChain",
+    "PathCoupling",
     "ik_sensitivities",
     "solve_batch",
     "solve_path_batch",
+    "solve_smooth_path",
     "solve_trajectory_batch",
 ]

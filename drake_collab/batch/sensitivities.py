@@ -40,25 +40,26 @@ class IkSensitivities:
     frozen: np.ndarray
 
 
-def _sensitivities(
+@dataclass
+class _System:
+    """The implicit-differentiation system of the soft-IK optimum at q (batch-last)."""
+
+    g: np.ndarray  # (n, B) ½∇_q f
+    hessian: np.ndarray  # (n, n, B) the exact ½∇²_q f
+    rhs: np.ndarray  # (n, 6, B) −∂(½∇_q f)/∂y for y = (δp*, δω*)
+    J_w: np.ndarray  # (n, 3, B)
+    J_v: np.ndarray  # (n, 3, B)
+
+
+def _sensitivity_system(
     chain: KinematicChain,
     qT: np.ndarray,
     p_T: np.ndarray,
     R_obj: np.ndarray | None,
     rest_T: np.ndarray,
     w: _Weights,
-) -> IkSensitivities:
-    """The kernel of :func:`ik_sensitivities`, batch-last inputs (R_obj None: position only).
-
-    With g = ½∇_q f and ½∇²_q f = H + S (the exact Hessian of :func:`_evaluate`):
-
-        −∂g/∂p* = w_p J_vᵀ,
-        −∂g/∂ω  = ½ w_o J_ωᵀ (tr A · I − Aᵀ)      (R* → exp([ω]×) R*, A = R R*ᵀ),
-
-    since e = p − p* and δs = −½ (tr A · I − Aᵀ) δω for s = vee(A − Aᵀ)/2.
-    Then ∂q*/∂y = (H + S)⁻¹ (−∂g/∂y) on the free joints, one stacked solve
-    with the six right-hand sides.
-    """
+) -> _System:
+    """½∇f, ½∇²f and −∂(½∇f)/∂y at q (see :func:`_sensitivities` for the formulas)."""
     n, B = qT.shape
     state = _evaluate(chain, qT, p_T, R_obj, rest_T, w, True)
     J_w, J_v = state.J_w, state.J_v
@@ -70,10 +71,43 @@ def _sensitivities(
         assert state.A is not None  # an orientation was optimised
         trace = np.einsum("iib->b", state.A)
         rhs[:, 3:] = (0.5 * w.orientation) * (trace * J_w - np.einsum("ikb,nkb->nib", state.A, J_w))
-    # The solver's active set: at a bound with the gradient pushing outwards.
+    return _System(g=state.g, hessian=state.H + state.S, rhs=rhs, J_w=J_w, J_v=J_v)
+
+
+def active_bounds(chain: KinematicChain, qT: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """(n, B) joints at a limit whose gradient ``g`` (n, B) pushes outwards: frozen."""
     lo, hi = chain.lower_limits[:, None], chain.upper_limits[:, None]
-    frozen = ((qT <= lo) & (state.g > 0)) | ((qT >= hi) & (state.g < 0))
-    Hx = state.H + state.S
+    return ((qT <= lo) & (g > 0)) | ((qT >= hi) & (g < 0))
+
+
+def _sensitivities(
+    chain: KinematicChain,
+    qT: np.ndarray,
+    p_T: np.ndarray,
+    R_obj: np.ndarray | None,
+    rest_T: np.ndarray,
+    w: _Weights,
+    frozen: np.ndarray | None = None,
+) -> IkSensitivities:
+    """The kernel of :func:`ik_sensitivities`, batch-last inputs (R_obj None: position only).
+
+    With g = ½∇_q f and ½∇²_q f = H + S (the exact Hessian of :func:`_evaluate`):
+
+        −∂g/∂p* = w_p J_vᵀ,
+        −∂g/∂ω  = ½ w_o J_ωᵀ (tr A · I − Aᵀ)      (R* → exp([ω]×) R*, A = R R*ᵀ),
+
+    since e = p − p* and δs = −½ (tr A · I − Aᵀ) δω for s = vee(A − Aᵀ)/2.
+    Then ∂q*/∂y = (H + S)⁻¹ (−∂g/∂y) on the free joints, one stacked solve
+    with the six right-hand sides. ``frozen`` (n, B): the joints held at a
+    bound (default: those whose own gradient pushes outwards).
+    """
+    n, B = qT.shape
+    system = _sensitivity_system(chain, qT, p_T, R_obj, rest_T, w)
+    # The solver's active set: at a bound with the gradient pushing outwards.
+    if frozen is None:
+        frozen = active_bounds(chain, qT, system.g)
+    Hx, rhs = system.hessian.copy(), system.rhs
+    J_w, J_v = system.J_w, system.J_v
     if frozen.any():
         free = ~frozen
         # Frozen joints: identity row and column, zero right-hand side → δq = 0.

@@ -4,7 +4,7 @@ the frames of a path (:func:`solve_trajectory_batch`); their answers, :class:`Ba
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +24,14 @@ __all__ = ["BatchIkResult", "solve_batch", "solve_trajectory_batch"]
 
 # Solves per restart round: seeds per missed frame = this // missed frames.
 _RESTART_BATCH = 256
+
+
+class Coupling(Protocol):
+    """How a path's frames move together (:class:`~drake_collab.batch.PathCoupling`)."""
+
+    def apply(self, dq: np.ndarray) -> np.ndarray:
+        """(N, n, k) per-frame derivatives → the coupled ones."""
+        ...
 
 
 @dataclass
@@ -52,6 +60,9 @@ class BatchIkResult:
             :class:`IkSensitivities` at ``q`` — (B, n, 3) ∂q*/∂p*, (B, n, 3)
             ∂q*/∂ω* and the Jacobian (B, 6, n) — else None. Exact only where
             ``converged`` (and not with ``stop_at_tolerance``).
+        coupling: for a smooth path (:func:`~drake_collab.batch.solve_smooth_path`)
+            with sensitivities, what turns the per-frame ``dq_dp``/``dq_domega``
+            (composed with any target motion) into the coupled path's; else None.
     """
 
     q: np.ndarray
@@ -67,6 +78,7 @@ class BatchIkResult:
     dq_dp: np.ndarray | None = None
     dq_domega: np.ndarray | None = None
     jacobian: np.ndarray | None = None
+    coupling: Coupling | None = None
 
     @property
     def num_frames(self) -> int:

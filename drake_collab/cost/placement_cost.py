@@ -29,6 +29,7 @@ from drake_collab.batch import (
     BatchIkResult,
     KinematicChain,
     solve_path_batch,
+    solve_smooth_path,
     solve_trajectory_batch,
 )
 from drake_collab.batch.clearance import ClearanceApproximation, Obstacles, Penalty
@@ -481,6 +482,7 @@ class PlacementCost:
         *,
         q_init: np.ndarray | None = None,
         backend: Backend = "drake",
+        q_rest: np.ndarray | None = None,
     ) -> TrajectoryIkResult:
         """Soft IK of the placed robot part.
 
@@ -491,6 +493,8 @@ class PlacementCost:
                 (N, n): each frame from its own seed.
             backend: ``"drake"`` (``InverseKinematics`` per frame) or ``"batch"``
                 (the vectorised solver of the same objective, in blocks of frames).
+            q_rest: (N, n) each frame's rest posture [rad] for Drake's IK (default:
+                the robot's); the batched solver always uses the robot's.
         """
         part = placed.robot
         quats = part.quaternions if self.uses_orientation else None
@@ -507,6 +511,7 @@ class PlacementCost:
             config=self.ik_config,
             tool_offset=self.tool_offset,
             warm_start=q_init is None or np.ndim(q_init) == 1,
+            q_rest=q_rest,
         )
 
     def _solve_batch(
@@ -526,19 +531,33 @@ class PlacementCost:
         q_init: npt.ArrayLike | None,
         sensitivities: bool,
     ) -> BatchIkResult:
+        batch = self.batch_config
+        smooth = batch.smooth
         if q_init is not None and np.ndim(q_init) == 2:
             # One seed per frame, every frame on its own.
-            return solve_trajectory_batch(
+            answer = solve_trajectory_batch(
                 self.chain, positions, quats, q0=q_init, config=self.ik_config,
-                neighbour_sweeps=0, sensitivities=sensitivities,
+                neighbour_sweeps=0, sensitivities=sensitivities and not smooth,
                 **self.batch_config.solver_options(),
             )  # fmt: skip
-        # Along the path (the first frame from q_init or the rest posture, then
-        # every frame from its answer): the branch a robot following the path
-        # stays on.
-        return solve_path_batch(
-            self.chain, positions, quats, q_start=q_init, config=self.ik_config,
-            sensitivities=sensitivities, **self.batch_config.path_options(),
+        else:
+            # Along the path (the first frame from q_init or the rest posture, then
+            # every frame from its answer): the branch a robot following the path
+            # stays on.
+            answer = solve_path_batch(
+                self.chain, positions, quats, q_start=q_init, config=self.ik_config,
+                sensitivities=sensitivities and not smooth, **self.batch_config.path_options(),
+            )  # fmt: skip
+        if not smooth:
+            return answer
+        # Then the frames together, on that branch, their self-motion along the path.
+        options = self.batch_config.solver_options()
+        return solve_smooth_path(
+            self.chain, positions, quats, q0=answer.q, smoothness=batch.smoothness,
+            step_bound=batch.step_bound, step_weight=batch.step_weight,
+            config=self.ik_config, max_iterations=options["max_iterations"],
+            tolerance=options["tolerance"], damping=options["damping"],
+            max_step=options["max_step"], sensitivities=sensitivities,
         )  # fmt: skip
 
     @staticmethod
@@ -618,6 +637,7 @@ class PlacementCost:
         *,
         q_init: np.ndarray | None = None,
         backend: Backend = "drake",
+        q_rest: np.ndarray | None = None,
     ) -> CostBreakdown:
         """φ(θ) and its terms.
 
@@ -625,10 +645,11 @@ class PlacementCost:
             theta: Placement or (x [m], y [m], yaw [rad]).
             q_init: IK warm start, (n,) or (N, n) [rad] (default: rest posture).
             backend: the IK solver, ``"drake"`` or ``"batch"`` (see :meth:`solve_ik`).
+            q_rest: (N, n) Drake's per-frame rest postures [rad] (see :meth:`solve_ik`).
         """
         theta = Placement.coerce(theta)
         placed = self.placed(theta)
-        ik = self.solve_ik(placed, q_init=q_init, backend=backend)
+        ik = self.solve_ik(placed, q_init=q_init, backend=backend, q_rest=q_rest)
         self.evaluations += 1
         return self.breakdown(placed, ik, theta=theta)
 
@@ -659,6 +680,9 @@ class PlacementCost:
         if self.uses_orientation:
             assert answer.dq_domega is not None
             dq[:, :, 2] += answer.dq_domega[:, :, 2]
+        if answer.coupling is not None:
+            # A smooth path: the frames move together.
+            dq = answer.coupling.apply(dq)
         context = replace(
             base,
             dq_dtheta=dq,

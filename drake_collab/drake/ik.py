@@ -163,7 +163,11 @@ class _FrameSolver:
         self.rng = np.random.default_rng(config.seed)
 
     def _program(
-        self, p_target: np.ndarray, R_target: RotationMatrix | None, mode: str
+        self,
+        p_target: np.ndarray,
+        R_target: RotationMatrix | None,
+        mode: str,
+        q_rest: np.ndarray | None = None,
     ) -> tuple[MathematicalProgram, np.ndarray]:
         robot, cfg = self.robot, self.config
         plant = robot.plant
@@ -200,7 +204,7 @@ class _FrameSolver:
             n = robot.num_joints
             prog.AddQuadraticErrorCost(
                 cfg.rest_posture_weight * np.eye(n),
-                robot.rest_posture,
+                robot.rest_posture if q_rest is None else q_rest,
                 q_vars[robot.position_indices],
             )
         return prog, q_vars
@@ -211,8 +215,9 @@ class _FrameSolver:
         R_target: RotationMatrix | None,
         q_guess: np.ndarray,
         mode: str,
+        q_rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, bool]:
-        prog, q_vars = self._program(p_target, R_target, mode)
+        prog, q_vars = self._program(p_target, R_target, mode, q_rest)
         guess = self.q_context.copy()
         guess[self.robot.position_indices] = np.clip(
             q_guess, self.robot.lower_limits, self.robot.upper_limits
@@ -240,13 +245,18 @@ class _FrameSolver:
         return ok
 
     def solve(
-        self, p_target: np.ndarray, R_target: RotationMatrix | None, q_guess: np.ndarray
+        self,
+        p_target: np.ndarray,
+        R_target: RotationMatrix | None,
+        q_guess: np.ndarray,
+        q_rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, bool, bool, RigidTransform, np.ndarray, float]:
-        """(q, reached, fallback, X_WE, p_err, angle) for one frame."""
+        """(q, reached, fallback, X_WE, p_err, angle) for one frame (``q_rest``: the soft
+        objective's rest posture [rad], default the robot's)."""
         cfg = self.config
         if cfg.position_only:
             R_target = None
-        q, _ = self._run(p_target, R_target, q_guess, cfg.mode)
+        q, _ = self._run(p_target, R_target, q_guess, cfg.mode, q_rest)
         X, p_err, angle = self.measure(q, p_target, R_target)
         ok = self.reached(p_err, angle)
         fallback = False
@@ -263,7 +273,7 @@ class _FrameSolver:
                 # Report the nearest reachable pose, flagged; it counts as a
                 # success only if FK shows it inside the tolerances after all.
                 fallback = True
-                q, _ = self._run(p_target, R_target, q_guess, "soft")
+                q, _ = self._run(p_target, R_target, q_guess, "soft", q_rest)
                 X, p_err, angle = self.measure(q, p_target, R_target)
                 ok = self.reached(p_err, angle)
         return q, ok, fallback, X, p_err, angle
@@ -358,6 +368,7 @@ def solve_trajectory_ik(
     config: IkConfig | None = None,
     tool_offset: RigidTransform | None = None,
     warm_start: bool = True,
+    q_rest: npt.ArrayLike | None = None,
 ) -> TrajectoryIkResult:
     """IK of every frame of a path, each warm-started from the previous answer.
 
@@ -371,6 +382,9 @@ def solve_trajectory_ik(
         tool_offset: X_EH, see :func:`solve_ik`.
         warm_start: start each frame from the previous frame's answer; False
             starts every frame from ``q_start`` (or the rest posture).
+        q_rest: (N, n) each frame's rest posture of the soft objective [rad]
+            (default: the robot's; e.g. a smoothed joint path, whose self-motion
+            the polish then keeps).
     """
     config = (config or IkConfig()).validate()
     positions, quaternions = check_path(positions, quaternions)
@@ -383,6 +397,14 @@ def solve_trajectory_ik(
     angle = np.full(num, np.nan)
     reached_p = np.zeros((num, 3))
     reached_quat = np.zeros((num, 4))
+    rests = None
+    if q_rest is not None:
+        rests = np.asarray(q_rest, dtype=float)
+        if rests.shape != (num, robot.num_joints) or not np.all(np.isfinite(rests)):
+            raise InvalidInputError(
+                f"q_rest must be ({num}, {robot.num_joints}) finite joint positions [rad], "
+                f"got shape {rests.shape}"
+            )
     per_frame = None
     if q_start is not None and np.ndim(q_start) == 2:
         per_frame = np.asarray(q_start, dtype=float)
@@ -403,7 +425,9 @@ def solve_trajectory_ik(
             q_guess = per_frame[n]
         elif not warm_start:
             q_guess = q_first
-        q, ok, fb, X, err, ang = frame_solver.solve(positions[n], R_target, q_guess)
+        q, ok, fb, X, err, ang = frame_solver.solve(
+            positions[n], R_target, q_guess, None if rests is None else rests[n]
+        )
         q_all[n], success[n], fallback[n] = q, ok, fb
         p_err[n], angle[n] = np.linalg.norm(err), ang
         reached_p[n] = X.translation()

@@ -45,6 +45,18 @@ class BatchIkConfig:
         max_jump: largest joint change between consecutive frames [rad or m]
             the path solve leaves alone (:func:`~drake_collab.batch.solve_path_batch`).
         max_sweeps: re-solves at most of the path solve's branch repair.
+        smoothness: w_s [objective / rad²]: > 0 solves the path's frames together,
+            with w_s Σ‖q_{n+1} − q_n‖² added to their soft-IK objectives
+            (:func:`~drake_collab.batch.solve_smooth_path`, from the path solve's
+            answers): the redundant arm's self-motion then follows the path
+            instead of each frame's rest posture (0.1: 0.04 mm, 0.1° of accuracy
+            for half the joint motion on random tool paths). 0: frames on their own.
+        step_bound: s [rad or m]: with it, the frames are solved together (as with
+            ``smoothness``) and w_h Σ max(0, |q_{n+1,j} − q_nj| − s)² is added: a
+            bound on every joint's step between frames that gives way to the
+            targets only as far as ``step_weight`` against the IK's weights lets it.
+            None: no bound.
+        step_weight: w_h [objective / rad²] of that hinge.
     """
 
     max_iterations: int = 100
@@ -55,6 +67,9 @@ class BatchIkConfig:
     hessian: str = "hybrid"
     max_jump: float = 0.5
     max_sweeps: int = 8
+    smoothness: float = 0.0
+    step_bound: float | None = None
+    step_weight: float = 1.0e3
 
     def validate(self) -> "BatchIkConfig":
         """Raise ``ConfigError`` on an invalid setting; return self."""
@@ -70,6 +85,26 @@ class BatchIkConfig:
                 raise ConfigError(
                     f"BatchIkConfig.{name} must be a finite number > 0, got {shown(value)}"
                 )
+        smooth = self.smoothness
+        if (
+            isinstance(smooth, bool)
+            or not isinstance(smooth, numbers.Real)
+            or not (math.isfinite(smooth) and smooth >= 0)
+        ):
+            raise ConfigError(
+                f"BatchIkConfig.smoothness must be a finite number >= 0 [1/rad²], "
+                f"got {shown(smooth)}"
+            )
+        if self.step_bound is not None and not _positive(self.step_bound, allow_inf=False):
+            raise ConfigError(
+                f"BatchIkConfig.step_bound must be null or a finite number > 0 [rad], "
+                f"got {shown(self.step_bound)}"
+            )
+        if not _positive(self.step_weight, allow_inf=False):
+            raise ConfigError(
+                f"BatchIkConfig.step_weight must be a finite number > 0, "
+                f"got {shown(self.step_weight)}"
+            )
         if not _positive(self.max_step, allow_inf=True):
             raise ConfigError(
                 f"BatchIkConfig.max_step must be > 0 (inf for no limit) [rad or m], "
@@ -80,6 +115,11 @@ class BatchIkConfig:
                 f"BatchIkConfig.hessian must be one of {', '.join(HESSIANS)}, got {self.hessian!r}"
             )
         return self
+
+    @property
+    def smooth(self) -> bool:
+        """Whether the path's frames are solved together (``smoothness`` or ``step_bound``)."""
+        return self.smoothness > 0 or self.step_bound is not None
 
     def solver_options(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~drake_collab.batch.solve_batch` these settings fix.

@@ -40,11 +40,14 @@ def final_evaluation(cost: PlacementCost, theta: Placement | npt.ArrayLike) -> C
     IK (the first frame from the rest posture); Drake's ``InverseKinematics``
     then re-solves every frame from that answer. The joint path is continuous,
     the numbers are Drake's, and they depend on θ alone, not on the method
-    or the search that found θ.
+    or the search that found θ. With a smooth path (``batch.smoothness``,
+    ``batch.step_bound``) each frame's rest posture is its smoothed answer, so
+    Drake keeps the smoothed self-motion.
     """
     path = cost.evaluate(theta, backend="batch").ik
     assert path is not None
-    return cost.evaluate(theta, q_init=path.q, backend="drake")
+    rest = path.q if cost.batch_config.smooth else None
+    return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=rest)
 
 
 @dataclass
