@@ -446,9 +446,9 @@ def bstar_scenario(restarts: int, seed: int) -> Scenario:
     return Scenario(
         robot=None,
         ik=ik,
-        batch=BatchIkConfig(smoothness=0.1, step_bound=0.95 * MAX_STEP, step_weight=1.0e5),
+        batch=BatchIkConfig(smoothness=0.1),
         clearance=ClearanceConfig(self_margin=SAFE_DISTANCE),
-        requirements=RequirementsConfig(joint_margin=0.0),
+        requirements=RequirementsConfig(joint_margin=0.0, max_joint_step=MAX_STEP),
         restarts=restarts,
         seed=seed,
     )

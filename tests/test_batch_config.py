@@ -36,6 +36,10 @@ def test_defaults_are_the_settings_the_cost_always_used():
         hessian="hybrid",
         max_jump=0.5,
         max_sweeps=8,
+        # Frames on their own unless asked (the smooth path is an option).
+        smoothness=0.0,
+        step_bound=None,
+        step_weight=1.0e3,
     )
     assert {f.name: getattr(config, f.name) for f in fields(config)} == expected
 
@@ -49,6 +53,9 @@ def test_yaml_round_trip():
                                    hessian="exact")  # fmt: skip
     config = BatchIkConfig(damping=1e-3, restarts=4, max_jump=0.25, max_sweeps=2)
     assert yaml_load_typed(schema=BatchIkConfig, data=yaml_dump_typed(config)) == config
+    smooth = BatchIkConfig(smoothness=0.1, step_bound=0.19, step_weight=50.0)
+    assert yaml_load_typed(schema=BatchIkConfig, data=yaml_dump_typed(smooth)) == smooth
+    assert smooth.smooth and BatchIkConfig(step_bound=0.2).smooth and not config.smooth
     assert yaml_load_typed(schema=BatchIkConfig, data="{}") == BatchIkConfig()
 
 

@@ -27,12 +27,13 @@ from drake_collab import (
     Trajectory,
     optimize_placement,
 )
-from drake_collab.cost.shortfall import JointMarginShortfall, TimingShortfall
+from drake_collab.cost.shortfall import JointMarginShortfall, JointStepShortfall, TimingShortfall
 from drake_collab.requirements import (
     LEVELS,
     REQUIREMENTS,
     Measurements,
     Requirements,
+    level_of,
     measure_requirements,
 )
 from drake_collab.schema.requirements import RequirementsConfig
@@ -156,16 +157,48 @@ def test_the_config_refuses_what_is_not_a_requirement():
         RequirementsConfig(comfort_limit=0.0).validate()
     with pytest.raises(ConfigError, match="constrained must be true or false"):
         RequirementsConfig(constrained="yes").validate()  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"max_joint_step must be null or a finite number > 0"):
+        RequirementsConfig(max_joint_step=0.0).validate()
 
 
-@pytest.mark.parametrize("term", ["joints", "timing"])
+def test_the_joint_step_bound_round_trips_through_a_scenario_file():
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    from drake_collab import Scenario
+
+    scenario = Scenario(requirements=RequirementsConfig(max_joint_step=0.2))
+    loaded = yaml_load_typed(schema=Scenario, data=yaml_dump_typed(scenario))
+    assert loaded.requirements.max_joint_step == 0.2
+    default = yaml_load_typed(schema=Scenario, data="requirements: {joint_margin: 0.1}")
+    assert default.requirements.max_joint_step is None
+
+
+def test_the_joint_step_is_reported_and_required_only_where_asked():
+    steps = np.full((4, 2), np.deg2rad(5.0))
+    steps[2, 1] = np.deg2rad(14.0)  # frames 2–3, joint b
+    steps[0, 0] = np.deg2rad(12.0)  # frames 0–1, joint a
+    free = measure_requirements(_measurements(joint_step=steps))["joint step"]
+    assert free.met and not free.measured and free.achieved == pytest.approx(14.0)
+    assert free.describe() == "joint step: not required (largest 14.0°, b (frames 2–3))"
+    bound = measure_requirements(_measurements(joint_step=steps, max_joint_step=np.deg2rad(10.0)))
+    record = bound["joint step"]
+    assert not record.met and record.measured and record.level == level_of("joint margin")
+    assert record.frames == (2, 0)  # the segments beyond 10°, worst first
+    assert record.shortfall == pytest.approx(4.0) and record.excess == pytest.approx(6.0)
+    assert "joint step: 14.0° (required ≤ 10.0°), worst b (frames 2–3): NOT met" in (
+        record.describe()
+    )
+    assert bound.levels_met == level_of("joint margin") - 1
+
+
+@pytest.mark.parametrize("term", ["joints", "step", "timing"])
 def test_the_repair_phases_shortfalls_have_exact_gradients(iiwa, term):
     demo, model = _problem(iiwa)
-    shortfall = (
-        JointMarginShortfall(iiwa, np.deg2rad(60.0), weight=10.0)
-        if term == "joints"
-        else TimingShortfall(iiwa, 0.05, weight=10.0)
-    )
+    shortfall = {
+        "joints": lambda: JointMarginShortfall(iiwa, np.deg2rad(60.0), weight=10.0),
+        "step": lambda: JointStepShortfall(0.002, weight=10.0),
+        "timing": lambda: TimingShortfall(iiwa, 0.05, weight=10.0),
+    }[term]()
     cost = PlacementCost(iiwa, demo, model, terms=[shortfall])
     theta = np.array([0.32, -0.22, 0.75])
     breakdown, grad = cost.evaluate_with_gradient(theta)
@@ -204,7 +237,7 @@ def test_reach_holds_where_the_human_cannot_be_comfortable_and_that_is_said(far_
     assert not any("out of reach" in m for m in messages)
     summary = result.summary().splitlines()
     assert summary[1].startswith("  requirements: 1 NOT met")
-    assert "human comfort" in summary[7] and "NOT met" in summary[7]
+    assert "human comfort" in summary[8] and "NOT met" in summary[8]
 
 
 def test_the_weighted_search_trades_reach_for_comfort(far_from_humans, iiwa):

@@ -180,8 +180,10 @@ def solve_smooth_path(
     Q = np.clip(as_batch(q0, N, n, "q0"), chain.lower_limits, chain.upper_limits).copy()
     rest = as_batch(chain.rest_posture if q_rest is None else q_rest, N, n, "q_rest")
     w = _Weights.from_config(config)
-    use_R = quats is not None and not config.position_only and config.orientation_weight > 0
-    R_t = quaternion_to_matrix(quats) if quats is not None else None
+    # As solve_batch: position_only drops the orientation (not optimised, not tested);
+    # a zero orientation weight only leaves it out of the objective.
+    R_t = quaternion_to_matrix(quats) if quats is not None and not config.position_only else None
+    use_R = R_t is not None and config.orientation_weight > 0
     p_T = np.ascontiguousarray(points.T)
     R_obj = np.ascontiguousarray(R_t.transpose(1, 2, 0)) if use_R and R_t is not None else None
     rest_T = np.ascontiguousarray(rest.T)
@@ -196,10 +198,12 @@ def solve_smooth_path(
     F, G, H, W = model(Q)
     lam, nu = float(damping), 2.0
     iterations = 0
+    converged = False
     for _ in range(int(max_iterations)):
         frozen = active_bounds(chain, Q.T, G.T).T
         g_free = np.where(frozen, 0.0, G)
         if not g_free.any():
+            converged = True
             break
         blocks = H.copy()
         blocks[:, np.arange(n), np.arange(n)] += lam
@@ -225,6 +229,7 @@ def solve_smooth_path(
             if lam > _DAMPING_MAX:
                 break
         if small:
+            converged = True
             break
 
     qT = np.ascontiguousarray(Q.T)
@@ -258,7 +263,7 @@ def solve_smooth_path(
         reached_positions=np.ascontiguousarray(p.T),
         reached_rotations=np.ascontiguousarray(R.transpose(2, 0, 1)),
         success=success,
-        converged=np.full(N, iterations < max_iterations),
+        converged=np.full(N, converged),
         iterations=np.full(N, iterations),
         restarts=np.zeros(N, dtype=int),
         dq_dp=None if sens is None else sens.dq_dp,

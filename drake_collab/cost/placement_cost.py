@@ -168,6 +168,11 @@ def check_workspace_model(workspace_model: object, *, partner: bool = True) -> N
         )
 
 
+# The path IK's step bound, as a fraction of the required largest joint step: the
+# hinge gives a little way to the targets, so it aims inside the requirement.
+_STEP_AIM = 0.95
+
+
 class PlacementCost:
     """φ(θ) for one robot, demonstration and human workspace model.
 
@@ -379,19 +384,25 @@ class PlacementCost:
 
         ``robot`` default: the scenario's robot, loaded. ``collision_blind``:
         no clearance term (the paper's cost). ``terms``: the user's own terms.
+        A required ``requirements.max_joint_step`` with no ``batch.step_bound``
+        gives the path IK a step bound of 0.95 of it.
         """
         scenario.validate()
         if robot is None:
             if scenario.robot is None:
                 raise ConfigError("the scenario names no robot: pass robot=")
             robot = load_robot(scenario.robot)
+        batch = scenario.batch
+        step = scenario.requirements.max_joint_step
+        if step is not None and batch.step_bound is None:
+            batch = replace(batch, step_bound=_STEP_AIM * step)
         return cls(
             robot,
             demo,
             workspace_model,
             weights=scenario.weights,
             ik_config=scenario.ik,
-            batch_config=scenario.batch,
+            batch_config=batch,
             tool_offset=scenario.tool_offset_transform(),
             x_center=scenario.x_center,
             z_offset=scenario.z_offset,

@@ -15,7 +15,7 @@ from drake_collab.cost.terms import CostContext
 from drake_collab.drake.robot import Robot
 from drake_collab.requirements import segment_speed_ratio, velocity_slowdown
 
-__all__ = ["JointMarginShortfall", "TimingShortfall"]
+__all__ = ["JointMarginShortfall", "JointStepShortfall", "TimingShortfall"]
 
 _ZERO3 = np.zeros(3)
 
@@ -42,6 +42,31 @@ class JointMarginShortfall:
         # dΔ/dq = +1 nearer the lower limit, −1 nearer the upper one.
         d_delta = np.where(to_lower <= to_upper, 1.0, -1.0)
         d_q = -2.0 * self.weight * short * d_delta
+        return value, np.einsum("ni,nij->j", d_q, context.dq)
+
+
+@dataclass
+class JointStepShortfall:
+    """weight · Σ_n Σ_j max(0, |q_{n+1,j} − q_nj| − s)² [rad²]: every joint's step between
+    consecutive frames beyond ``bound`` s [rad]."""
+
+    bound: float
+    weight: float = 1.0
+    name: str = "joint_step_shortfall"
+
+    def evaluate(self, context: CostContext) -> tuple[float, np.ndarray]:
+        q = context.q
+        if len(q) < 2:
+            return 0.0, _ZERO3
+        step = np.diff(q, axis=0)
+        over = np.maximum(np.abs(step) - self.bound, 0.0)
+        value = self.weight * float(np.sum(over**2))
+        if not context.with_gradient or value == 0.0:
+            return value, _ZERO3
+        pull = 2.0 * self.weight * over * np.sign(step)  # d/dq_{n+1}; minus that for q_n
+        d_q = np.zeros_like(q)
+        d_q[1:] += pull
+        d_q[:-1] -= pull
         return value, np.einsum("ni,nij->j", d_q, context.dq)
 
 

@@ -45,6 +45,9 @@ class Measurements:
         times: (N,) the demonstrated frame times [s].
         has_partner: False for a robot-only tool path: the partner's requirements
             (partner clearance, human comfort) are recorded as not measured, "no partner".
+        joint_step: (N − 1, n) |q_{n+1,j} − q_nj| [rad] (None: not given, nothing recorded
+            beyond "not required").
+        max_joint_step: the largest step allowed [rad]; None: not required.
     """
 
     reached: np.ndarray
@@ -66,6 +69,8 @@ class Measurements:
     max_slowdown: float
     times: np.ndarray
     has_partner: bool = True
+    joint_step: np.ndarray | None = None
+    max_joint_step: float | None = None
 
 
 def segment_speed_ratio(
@@ -152,6 +157,32 @@ def _joints(m: Measurements) -> Requirement:
     )  # fmt: skip
 
 
+def _joint_step(m: Measurements) -> Requirement:
+    steps = m.joint_step
+    bound = m.max_joint_step
+    required = float("inf") if bound is None else float(np.rad2deg(bound))
+    if steps is None or len(steps) == 0:
+        return Requirement(name="joint step", required=required, achieved=0.0, unit="deg",
+                           met=True, measured=bound is not None,
+                           worst="not required" if bound is None else "one frame")  # fmt: skip
+    segment, joint = np.unravel_index(int(np.argmax(steps)), steps.shape)
+    largest = float(np.rad2deg(steps[segment, joint]))
+    where = f"{m.joint_names[joint]} (frames {segment}–{segment + 1})"
+    if bound is None:
+        return Requirement(name="joint step", required=required, achieved=largest, unit="deg",
+                           met=True, measured=False,
+                           worst=f"not required (largest {largest:.1f}°, {where})")  # fmt: skip
+    # Per segment (frames n–n + 1, listed by n), how far its largest step is beyond the bound.
+    over = np.rad2deg(steps.max(axis=1)) - required
+    bad = over > TOLERANCE["deg"]
+    return Requirement(
+        name="joint step", required=required, achieved=largest, unit="deg", met=not bad.any(),
+        frames=_worst_first(over, bad, larger_is_worse=True),
+        shortfall=float(max(over.max(), 0.0)) if bad.any() else 0.0,
+        excess=float(np.sum(over[bad])), worst=where,
+    )  # fmt: skip
+
+
 def _comfort(m: Measurements) -> Requirement:
     if not m.has_partner or not np.isfinite(m.comfort):
         why = "no partner" if not m.has_partner else "the workspace model has no components"
@@ -201,6 +232,7 @@ def measure_requirements(m: Measurements) -> Requirements:
                 "partner not counted" if m.has_partner else "no partner",
             ),
             _joints(m),
+            _joint_step(m),
             _comfort(m),
             _timing(m, m.times),
         ]

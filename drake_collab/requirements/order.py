@@ -3,7 +3,8 @@
 1. reach: every frame within the IK's tolerances (1 mm per axis, 1°);
 2. safety: the arm ≥ 5 cm from the cell, free of self-collision, ≥ 10 cm from the
    partner outside the handover zone;
-3. joints: every joint ≥ 10° inside its limits;
+3. joints: every joint ≥ 10° inside its limits (and, where asked, no joint
+   steps more than ``max_joint_step`` between consecutive frames);
 4. human: the partner's start within 2 σ of where humans work;
 5. timing: the retimed motion takes at most ``max_slowdown`` (1.5×) the
    demonstrated duration.
@@ -26,6 +27,7 @@ REQUIREMENTS: tuple[tuple[str, str], ...] = (
     ("self-collision", "safety"),
     ("partner clearance", "safety"),
     ("joint margin", "joints"),
+    ("joint step", "joints"),
     ("human comfort", "human"),
     ("timing", "timing"),
 )

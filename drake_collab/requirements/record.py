@@ -36,8 +36,9 @@ class Requirement:
             ``"cell clearance"``, ...).
         required: the threshold, in ``unit`` (reach: every frame, the frame count).
         achieved: the answer's worst value, in ``unit`` (reach: frames reached;
-            clearances: the smallest [m]; joint margin: the smallest [deg]; human
-            comfort: the distance [σ]; timing: the slowdown needed [×]).
+            clearances: the smallest [m]; joint margin: the smallest [deg]; joint
+            step: the largest [deg]; human comfort: the distance [σ]; timing: the
+            slowdown needed [×]).
         unit: ``"frames"``, ``"m"``, ``"deg"``, ``"sigma"`` or ``"x"``.
         met: whether the answer meets it.
         frames: the frames where it is not met, worst first (empty when met).
@@ -74,11 +75,15 @@ class Requirement:
     def describe(self) -> str:
         """One line: the name, what is required, what the answer achieves, where it misses."""
         if not self.measured:
+            if self.worst.startswith("not required"):
+                return f"{self.name}: {self.worst}"
             return f"{self.name}: not measured ({self.worst})"
         if self.unit == "frames":
             text = f"{self.name}: {int(self.achieved)}/{int(self.required)} frames reached"
         else:
             relation = {"deg": "≥", "m": "≥", "sigma": "≤", "x": "≤"}[self.unit]
+            if self.name == "joint step":  # a largest step, not a smallest margin
+                relation = "≤"
             text = (
                 f"{self.name}: {_show(self.achieved, self.unit)} "
                 f"(required {relation} {_show(self.required, self.unit)})"

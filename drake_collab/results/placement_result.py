@@ -164,6 +164,8 @@ class PlacementResult:
             times=self.times,
             max_slowdown=config.max_slowdown,
             has_partner=self.placed_demo.has_partner,
+            joint_step=np.abs(np.diff(self.q, axis=0)),
+            max_joint_step=config.max_joint_step,
         )
 
     @property

@@ -8,7 +8,8 @@ off a higher one; :mod:`drake_collab.requirements` holds the order and the recor
 2. safety: the arm ≥ ``clearance.cell_margin`` (5 cm) from the cell, free of
    self-collision, ≥ ``clearance.human_margin`` (10 cm) from the partner outside
    the handover zone;
-3. joints: every joint ≥ ``joint_margin`` (10°) inside its limits;
+3. joints: every joint ≥ ``joint_margin`` (10°) inside its limits, and, where
+   ``max_joint_step`` is set, no joint steps further between consecutive frames;
 4. human: the partner's start within ``comfort_limit`` (2 σ) of where humans work;
 5. timing: the retimed motion takes at most ``max_slowdown`` (1.5×) the
    demonstrated duration.
@@ -45,6 +46,10 @@ class RequirementsConfig:
             frames' joint speeds against the velocity limits).
         phase_starts: placements each repair phase starts from (the best so far
             by the requirements, ≥ 1).
+        max_joint_step: the largest change [rad] of any joint between consecutive
+            frames (e.g. B*'s 0.2 rad between the waypoints of a tool path); None:
+            not required (the largest step is still reported). Where set and
+            ``batch.step_bound`` is null, the path IK aims at 0.95 of it.
     """
 
     constrained: bool = True
@@ -52,6 +57,7 @@ class RequirementsConfig:
     comfort_limit: float = 2.0
     max_slowdown: float = 1.5
     phase_starts: int = 2
+    max_joint_step: float | None = None
 
     def validate(self) -> "RequirementsConfig":
         """Check the fields; return self."""
@@ -77,6 +83,18 @@ class RequirementsConfig:
                     f"requirements.{name} must be a finite number {rule}, got {shown(value)}"
                 )
             setattr(self, name, float(value))
+        step = self.max_joint_step
+        if step is not None:
+            if (
+                isinstance(step, bool)
+                or not isinstance(step, numbers.Real)
+                or not (math.isfinite(step) and step > 0)
+            ):
+                raise ConfigError(
+                    "requirements.max_joint_step must be null or a finite number > 0 [rad], "
+                    f"got {shown(step)}"
+                )
+            self.max_joint_step = float(step)
         starts = self.phase_starts
         if not isinstance(starts, numbers.Integral) or isinstance(starts, bool) or starts < 1:
             raise ConfigError(

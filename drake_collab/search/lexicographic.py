@@ -29,7 +29,11 @@ from tqdm.auto import tqdm
 
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
-from drake_collab.cost.shortfall import JointMarginShortfall, TimingShortfall
+from drake_collab.cost.shortfall import (
+    JointMarginShortfall,
+    JointStepShortfall,
+    TimingShortfall,
+)
 from drake_collab.cost.terms import CostTerm
 from drake_collab.drake.ik import TrajectoryIkResult
 from drake_collab.geometry.placement import Placement, PlacementBounds
@@ -96,6 +100,8 @@ def take_measurements(
         times=cost.demo.times,
         max_slowdown=config.max_slowdown,
         has_partner=cost.has_partner,
+        joint_step=np.abs(np.diff(q, axis=0)),
+        max_joint_step=config.max_joint_step,
     )
 
 
@@ -248,6 +254,9 @@ class ConstrainedSearch:
             elif name == "joints":
                 margin = config.joint_margin + _AIM["joints"]
                 terms = [JointMarginShortfall(take.robot, margin, weight=_JOINTS_WEIGHT)]
+                if config.max_joint_step is not None:
+                    bound = max(config.max_joint_step - _AIM["joints"], 0.5 * config.max_joint_step)
+                    terms.append(JointStepShortfall(bound, weight=_JOINTS_WEIGHT))
             elif name == "human":
                 radius = max(config.comfort_limit - _AIM["human"], 1e-3)
                 weights = replace(zero, comfort=_HUMAN_WEIGHT, comfort_radius=radius)
