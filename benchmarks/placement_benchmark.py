@@ -453,6 +453,20 @@ def run_strong(
 
 
 # --------------------------------------------------------------------------- the columns
+def _run_figures(label: str, result, final, starts: list[np.ndarray]) -> dict[str, Any]:
+    """One (a) run's figures, keyed ``<label>_…``; its cost by the shared final evaluation."""
+    figures = {
+        "cost": final_evaluation(final, result.theta).total,
+        "result_cost": result.cost.total,
+        "theta": result.theta.to_array().tolist(),
+        "evaluations": result.evaluations,
+        "frame_solves": result.frame_solves,
+        "search_s": result.wall_time,
+        "starts_match": _same_starts(result, starts),
+    }
+    return {f"{label}_{key}": value for key, value in figures.items()}
+
+
 def column_a(
     demo: CollaborativeDemo,
     model: HumanWorkspaceModel,
@@ -470,34 +484,16 @@ def column_a(
     default, first_s = run(demo, model, robot, default_scenario)
     describe("default", default, first_s, unit)
     runs = [first_s]
-    default_cost = final_evaluation(final, default.theta).total
-    figures.update(
-        default_cost=default_cost,
-        default_result_cost=default.cost.total,
-        default_theta=default.theta.to_array().tolist(),
-        default_evaluations=default.evaluations,
-        default_frame_solves=default.frame_solves,
-        default_search_s=default.wall_time,
-        default_workers=default.metadata.get("workers"),
-        default_starts_match=_same_starts(default, starts),
-    )
+    figures.update(_run_figures("default", default, final, starts))
+    figures["default_workers"] = default.metadata.get("workers")
+    default_cost = figures["default_cost"]
     if paper:
         result, paper_s = run(demo, model, robot, paper_problem("paper", **size))
         describe("paper", result, paper_s, unit)
         again, again_s = run(demo, model, robot, default_scenario)
         describe("default", again, again_s, unit)
         runs.append(again_s)
-        paper_cost = final_evaluation(final, result.theta).total
-        figures.update(
-            paper_s=paper_s,
-            paper_cost=paper_cost,
-            paper_result_cost=result.cost.total,
-            paper_theta=result.theta.to_array().tolist(),
-            paper_evaluations=result.evaluations,
-            paper_frame_solves=result.frame_solves,
-            paper_search_s=result.wall_time,
-            paper_starts_match=_same_starts(result, starts),
-        )
+        figures.update(_run_figures("paper", result, final, starts), paper_s=paper_s)
     default_s = float(np.mean(runs))
     figures.update(default_s=default_s, default_runs_s=runs)
     if paper:

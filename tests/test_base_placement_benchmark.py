@@ -105,3 +105,17 @@ def test_log6_is_pinocchios_twist(bench):
     np.testing.assert_allclose(
         bench.log6(X), [np.pi / 4, -np.pi / 4, 0, 0, 0, np.pi / 2], atol=1e-12
     )
+
+
+def test_the_bstar_settings_are_inside_bstars_thresholds(bench):
+    scenario = bench.bstar_scenario(3, 7).validate()
+    assert scenario.restarts == 3 and scenario.seed == 7
+    # Inside B*'s thresholds, so that an answer our search calls met passes its referee.
+    assert scenario.ik.position_tolerance < bench.POSE_TOL
+    assert scenario.ik.orientation_tolerance < bench.POSE_TOL / bench.RAD2METER
+    assert scenario.ik.joint_margin == 0.0 and scenario.requirements.joint_margin == 0.0
+    assert scenario.requirements.max_joint_step == bench.MAX_STEP
+    assert scenario.clearance.self_margin == bench.SAFE_DISTANCE
+    assert scenario.batch.smooth
+    with pytest.raises(ValueError, match="criteria must be one of"):
+        bench.place(None, None, 0, criteria="ours")
