@@ -555,9 +555,13 @@ class PlacementCost:
             # Along the path (the first frame from q_init or the rest posture, then
             # every frame from its answer): the branch a robot following the path
             # stays on.
+            options = batch.path_options()
+            if batch.step_bound is not None:
+                # A jump beyond the step bound is one for the branch repair to undo.
+                options["max_jump"] = min(options["max_jump"], batch.step_bound)
             answer = solve_path_batch(
                 self.chain, positions, quats, q_start=q_init, config=self.ik_config,
-                sensitivities=sensitivities and not smooth, **self.batch_config.path_options(),
+                sensitivities=sensitivities and not smooth, **options,
             )  # fmt: skip
         if not smooth:
             return answer

@@ -54,8 +54,9 @@ class BatchIkConfig:
         step_bound: s [rad or m]: with it, the frames are solved together (as with
             ``smoothness``) and w_h Σ max(0, |q_{n+1,j} − q_nj| − s)² is added: a
             bound on every joint's step between frames that gives way to the
-            targets only as far as ``step_weight`` against the IK's weights lets it.
-            None: no bound.
+            targets only as far as ``step_weight`` against the IK's weights lets it;
+            the path solve's branch repair then also undoes jumps beyond it
+            (``max_jump`` at most s). None: no bound.
         step_weight: w_h [objective / rad²] of that hinge.
     """
 
