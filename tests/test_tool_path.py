@@ -362,11 +362,11 @@ def test_a_joint_step_bound_the_path_cannot_meet_is_said_with_its_frames(iiwa):
     from drake_collab.schema.requirements import RequirementsConfig
 
     path = _walk_path(iiwa, 4, 0.15, seed=6)
+    tiny = RequirementsConfig(max_joint_step=0.01)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = optimize_placement(path, robot=iiwa, seed=0, restarts=1, max_iterations=10,
-                                    workers=1, progress=False,
-                                    requirements=RequirementsConfig(max_joint_step=0.01))  # fmt: skip
+                                    workers=1, progress=False, requirements=tiny)  # fmt: skip
     record = result.requirements["joint step"]
     assert not record.met and record.frames and record.shortfall > 0
     assert result.requirements["reach"].met  # a higher level is not given up for it
