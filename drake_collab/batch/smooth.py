@@ -99,8 +99,9 @@ class PathCoupling:
 
     Each frame's own sensitivity dq_n/dy_n (``BatchIkResult.dq_dp``, ``dq_domega``)
     is what the frame alone would do, H_n⁻¹ (−∂g_n/∂y_n); the coupled answer is
-    dQ/dy = (blockdiag H_n + w_s L ⊗ I)⁻¹ blockdiag(H_n) · (per-frame dq): one
-    banded solve. Frozen joints (at a bound, pushed outwards) stay put.
+    dQ/dy = (blockdiag H_n + L_w)⁻¹ blockdiag(H_n) · (per-frame dq), L_w the path
+    Laplacian of the segment weights (w_s, plus w_h on the steps beyond the bound):
+    one banded solve. Frozen joints (at a bound, pushed outwards) stay put.
 
     Attributes:
         blocks: (N, n, n) the per-frame exact Hessians ½∇²f_n, frozen rows masked.
