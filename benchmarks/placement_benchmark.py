@@ -93,6 +93,7 @@ from drake_collab.drake.robot import models_path
 from drake_collab.schema.choices import Method
 from drake_collab.search.answer import final_evaluation
 from drake_collab.search.optimizer import default_bounds
+from drake_collab.search.restarts import random_starts
 
 COLUMNS = ("a", "b", "c")
 # The shipped iiwa14 (the model ``load_robot("iiwa14")`` reads), parsed by Drake's own Parser.
@@ -155,8 +156,7 @@ def restart_starts(
     """The search bounds and the random starts θ0 (x [m], y [m], yaw [rad]) that
     ``optimize_placement`` draws for ``restarts`` and ``seed`` (no bounds or starts given)."""
     bounds = default_bounds(robot, demo)
-    rng = np.random.default_rng(seed)
-    return bounds, [bounds.sample(rng) for _ in range(restarts)]
+    return bounds, random_starts(bounds, restarts, seed)
 
 
 def run(

@@ -95,15 +95,21 @@ def test_exact_peaks_match_a_fine_grid_on_a_retimed_arm_motion(iiwa):
     )
 
 
-def test_a_c1_path_is_retimed_inside_its_limits_at_every_break():
-    # A shape-preserving cubic through jittery answers (smooth_and_retime's fallback):
-    # its q'' jumps at every break, which a grid check misses (1.06× its limit here before).
+def jittery_c1_path() -> tuple[np.ndarray, PiecewisePolynomial]:
+    """Times (121,) [s] and a shape-preserving cubic through jittery 2-joint answers [rad]
+    (smooth_and_retime's fallback path): its q'' jumps at every break."""
     rng = np.random.default_rng(2)
     t = np.linspace(0.0, 1.0, 121)
     q = 0.5 * synthetic.minimum_jerk(t)[:, None] * np.array([1.0, -0.5]) + rng.normal(
         0.0, 1e-3, (121, 2)
     )
-    path = PiecewisePolynomial.CubicShapePreserving(t.tolist(), np.ascontiguousarray(q.T), False)
+    return t, PiecewisePolynomial.CubicShapePreserving(t.tolist(), np.ascontiguousarray(q.T), False)
+
+
+def test_a_c1_path_is_retimed_inside_its_limits_at_every_break():
+    # A shape-preserving cubic through jittery answers (smooth_and_retime's fallback):
+    # its q'' jumps at every break, which a grid check misses (1.06× its limit here before).
+    t, path = jittery_c1_path()
     r = retime(path, demo_times=t, velocity_limits=[1.5, 1.5], acceleration_limits=[8.0, 8.0])
     _, accel = dense_peaks(r.path, r.time_map, num=400_001)
     assert np.all(accel <= 8.0 * (1 + 1e-6))

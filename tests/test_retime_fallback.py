@@ -14,6 +14,7 @@ import re
 import numpy as np
 import pytest
 from pydrake.trajectories import PiecewisePolynomial
+from test_retime_extremes import jittery_c1_path
 
 import drake_collab
 import drake_collab.drake.retime as retime_module
@@ -133,12 +134,7 @@ def test_a_c1_path_whose_refinements_run_out_is_timed_uniformly():
     # No monkeypatch: a shape-preserving cubic through jittery answers (the IK answers'
     # fallback path), whose q'' jumps at every break; with no refinement allowed,
     # Toppra's grid-point limits leave it above them between grid points.
-    rng = np.random.default_rng(2)
-    t = np.linspace(0.0, 1.0, 121)
-    q = 0.5 * synthetic.minimum_jerk(t)[:, None] * np.array([1.0, -0.5]) + rng.normal(
-        0.0, 1e-3, (121, 2)
-    )
-    path = PiecewisePolynomial.CubicShapePreserving(t.tolist(), np.ascontiguousarray(q.T), False)
+    t, path = jittery_c1_path()
     r = retime(path, demo_times=t, velocity_limits=VEL, acceleration_limits=ACC, max_refinements=0)
     assert r.method == "uniform", r.slowdown
     assert "after 0 refinements" in r.fallback_reason

@@ -59,7 +59,8 @@ def _sensitivity_system(
     rest_T: np.ndarray,
     w: _Weights,
 ) -> _System:
-    """½∇f, ½∇²f and −∂(½∇f)/∂y at q (see :func:`_sensitivities` for the formulas)."""
+    """½∇f, ½∇²f and −∂(½∇f)/∂y at q (n, B), batch-last inputs (R_obj None: position
+    only); see :func:`_sensitivities` for the formulas."""
     n, B = qT.shape
     state = _evaluate(chain, qT, p_T, R_obj, rest_T, w, True)
     J_w, J_v = state.J_w, state.J_v
@@ -80,16 +81,27 @@ def active_bounds(chain: KinematicChain, qT: np.ndarray, g: np.ndarray) -> np.nd
     return ((qT <= lo) & (g > 0)) | ((qT >= hi) & (g < 0))
 
 
+def _on_free_joints(system: _System, frozen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(½∇²f, −∂(½∇f)/∂y) with the joints ``frozen`` (n, B) at a bound held: identity
+    rows and columns, zero right-hand sides, so their δq is exactly 0 (copies)."""
+    Hx, rhs = system.hessian.copy(), system.rhs.copy()
+    if frozen.any():
+        n = Hx.shape[0]
+        free = ~frozen
+        Hx *= free[:, None] & free[None, :]
+        Hx[np.arange(n), np.arange(n)] += frozen.astype(float)
+        rhs *= free[:, None]
+    return Hx, rhs
+
+
 def _sensitivities(
     chain: KinematicChain,
     qT: np.ndarray,
-    p_T: np.ndarray,
-    R_obj: np.ndarray | None,
-    rest_T: np.ndarray,
-    w: _Weights,
+    system: _System,
     frozen: np.ndarray | None = None,
 ) -> IkSensitivities:
-    """The kernel of :func:`ik_sensitivities`, batch-last inputs (R_obj None: position only).
+    """The kernel of :func:`ik_sensitivities`: ∂q*/∂y at q (n, B) from its ``system``
+    (:func:`_sensitivity_system`; R_obj None there: position only).
 
     With g = ½∇_q f and ½∇²_q f = H + S (the exact Hessian of :func:`_evaluate`):
 
@@ -99,21 +111,13 @@ def _sensitivities(
     since e = p − p* and δs = −½ (tr A · I − Aᵀ) δω for s = vee(A − Aᵀ)/2.
     Then ∂q*/∂y = (H + S)⁻¹ (−∂g/∂y) on the free joints, one stacked solve
     with the six right-hand sides. ``frozen`` (n, B): the joints held at a
-    bound (default: those whose own gradient pushes outwards).
+    bound (default: the solver's active set, those whose own gradient pushes
+    outwards).
     """
-    n, B = qT.shape
-    system = _sensitivity_system(chain, qT, p_T, R_obj, rest_T, w)
-    # The solver's active set: at a bound with the gradient pushing outwards.
     if frozen is None:
         frozen = active_bounds(chain, qT, system.g)
-    Hx, rhs = system.hessian.copy(), system.rhs
+    Hx, rhs = _on_free_joints(system, frozen)
     J_w, J_v = system.J_w, system.J_v
-    if frozen.any():
-        free = ~frozen
-        # Frozen joints: identity row and column, zero right-hand side → δq = 0.
-        Hx *= free[:, None] & free[None, :]
-        Hx[np.arange(n), np.arange(n)] += frozen.astype(float)
-        rhs *= free[:, None]
     Hb = Hx.transpose(2, 0, 1)  # (B, n, n)
     rb = rhs.transpose(2, 0, 1)  # (B, n, 6)
     try:
@@ -185,11 +189,13 @@ def ik_sensitivities(
     q_rest = as_batch(chain.rest_posture if q_rest is None else q_rest, B, n, "q_rest")
     if config.position_only or config.orientation_weight == 0:
         R_t = None
-    return _sensitivities(
+    qT = np.ascontiguousarray(q.T)
+    system = _sensitivity_system(
         chain,
-        np.ascontiguousarray(q.T),
+        qT,
         np.ascontiguousarray(p_t.T),
         None if R_t is None else np.ascontiguousarray(R_t.transpose(1, 2, 0)),
         np.ascontiguousarray(q_rest.T),
         _Weights.from_config(config),
     )
+    return _sensitivities(chain, qT, system)

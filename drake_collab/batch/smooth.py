@@ -29,7 +29,12 @@ import scipy.linalg
 from drake_collab.batch._checks import as_batch
 from drake_collab.batch.chain import KinematicChain
 from drake_collab.batch.objective import _evaluate, _rotation_angles, _Weights
-from drake_collab.batch.sensitivities import _sensitivities, _sensitivity_system, active_bounds
+from drake_collab.batch.sensitivities import (
+    _on_free_joints,
+    _sensitivities,
+    _sensitivity_system,
+    active_bounds,
+)
 from drake_collab.batch.solve import BatchIkResult
 from drake_collab.drake.ik import check_path
 from drake_collab.exceptions import InvalidInputError
@@ -246,15 +251,15 @@ def solve_smooth_path(
     coupling = None
     sens = None
     if sensitivities:
+        # The active set of the coupled problem: its gradient, not each frame's own.
         frozen = active_bounds(chain, qT, G.T)
-        sens = _sensitivities(chain, qT, p_T, R_obj, rest_T, w, frozen=frozen)
         system = _sensitivity_system(chain, qT, p_T, R_obj, rest_T, w)
-        exact = system.hessian.transpose(2, 0, 1)
-        free = ~frozen.T
-        masked = exact * (free[:, :, None] & free[:, None, :])
-        masked[:, np.arange(n), np.arange(n)] += frozen.T.astype(float)
+        sens = _sensitivities(chain, qT, system, frozen=frozen)
+        masked, _ = _on_free_joints(system, frozen)
         coupling = PathCoupling(
-            blocks=masked, band=_banded(exact, W, frozen.T), frozen=frozen.T.copy()
+            blocks=masked.transpose(2, 0, 1),
+            band=_banded(system.hessian.transpose(2, 0, 1), W, frozen.T),
+            frozen=frozen.T.copy(),
         )
     return BatchIkResult(
         q=Q,

@@ -13,7 +13,11 @@ from drake_collab.batch._checks import as_batch, check_targets
 from drake_collab.batch.chain import KinematicChain
 from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt
 from drake_collab.batch.objective import _rotation_angles, _Weights
-from drake_collab.batch.sensitivities import _sensitivities, ik_sensitivities
+from drake_collab.batch.sensitivities import (
+    _sensitivities,
+    _sensitivity_system,
+    ik_sensitivities,
+)
 from drake_collab.drake.ik import check_path
 from drake_collab.exceptions import InvalidInputError, shown
 from drake_collab.geometry.rotations import quaternion_to_matrix
@@ -246,7 +250,11 @@ def solve_batch(
     else:
         angle = _rotation_angles(R, R_T)
         success &= angle <= config.orientation_tolerance
-    sens = _sensitivities(chain, q, p_T, R_obj, rest_T, w) if sensitivities else None
+    sens = (
+        _sensitivities(chain, q, _sensitivity_system(chain, q, p_T, R_obj, rest_T, w))
+        if sensitivities
+        else None
+    )
     return BatchIkResult(
         q=np.ascontiguousarray(q.T),
         objective=f,

@@ -51,7 +51,7 @@ from drake_collab.search.evaluator import AnyCost, for_each_take, take_costs
 from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.lexicographic import ConstrainedSearch
 from drake_collab.search.methods import CostEvaluator
-from drake_collab.search.restarts import run_restarts, worker_count
+from drake_collab.search.restarts import random_starts, run_restarts, worker_count
 from drake_collab.workspace import plausibility
 from drake_collab.workspace.density import WorkspaceDensity
 
@@ -362,8 +362,7 @@ def _search(
 ) -> Found:
     """The restarts, the refinement on every frame and the joint-margin fallback."""
     method = scenario.method
-    rng = np.random.default_rng(scenario.seed)
-    starts = [bounds.sample(rng) for _ in range(scenario.restarts)]
+    starts = random_starts(bounds, scenario.restarts, scenario.seed)
     # The given starts come after the random ones (whose draws they leave as they were).
     given = list(range(len(starts), len(starts) + len(scenario.starts)))
     for k, start in enumerate(scenario.starts):

@@ -61,6 +61,13 @@ class RestartRun:
         )
 
 
+def random_starts(bounds: PlacementBounds, restarts: int, seed: int) -> list[np.ndarray]:
+    """The restarts' random starts θ0 (x [m], y [m], yaw [rad]): ``restarts`` draws from
+    ``bounds`` by ``numpy.random.default_rng(seed)`` (what ``optimize_placement`` uses)."""
+    rng = np.random.default_rng(seed)
+    return [bounds.sample(rng) for _ in range(restarts)]
+
+
 def worker_count(workers: int | None, restarts: int, callback: object) -> int:
     if callback is not None or "fork" not in multiprocessing.get_all_start_methods():
         return 1
