@@ -4,7 +4,7 @@ Reference problem: a 200-frame handover (``synthetic.handover``, seed 0,
 smoothed over 0.1 s), the human workspace model fitted to 2000 points of the
 table-left cell, the iiwa14, 8 restarts, seed 0, at most 100 iterations.
 
-Columns (``--columns a b c``, all by default):
+Columns (``--columns a b c k``, all by default):
 
 * (a) **like with like**: ``method="paper"`` against the default algorithm on
   exactly the paper's problem: ``CostWeights.paper()`` (the paper's density,
@@ -21,6 +21,13 @@ Columns (``--columns a b c``, all by default):
   in that program's own context, SNOPT warm-started from that frame's previous
   answer; scipy's L-BFGS-B over θ with central finite differences; the same
   random starts as (a); restarts on up to ``--workers`` forked processes.
+* (k) **the real take**: the whole KTH handover sample (801 frames at its
+  recorded 120 Hz, the giver replaced by the robot, as ``kth_handover`` reads
+  it), the table-left cell's workspace model, every requirement on as in (b),
+  run twice: with the tempo term (α_tempo = 1) and without it (α_tempo = 0), for
+  the tempo's price as a ratio of search times. Each prints its time in Drake
+  IK solves' worth, the frames reached, its requirements and whether its
+  retiming passes (``result.retime``). Skipped when the sample is absent.
 
 Every final cost on problem (a) is the same final evaluation at θ*
 (``final_evaluation``: Drake's IK polishing the batched path solve), made here
@@ -50,6 +57,7 @@ import warnings
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -90,12 +98,20 @@ from drake_collab import (
 )
 from drake_collab.drake.ik import TrajectoryIkResult
 from drake_collab.drake.robot import models_path
+from drake_collab.exceptions import DrakeCollabError
 from drake_collab.schema.choices import Method
 from drake_collab.search.answer import final_evaluation
 from drake_collab.search.optimizer import default_bounds
 from drake_collab.search.restarts import random_starts
 
-COLUMNS = ("a", "b", "c")
+COLUMNS = ("a", "b", "c", "k")
+# The KTH sample beside the project (as the tests read it), or $DRAKE_COLLAB_KTH.
+KTH = Path(
+    os.environ.get(
+        "DRAKE_COLLAB_KTH",
+        Path(__file__).resolve().parents[1].parent / "shared" / "realdata" / "kth_handover_sample",
+    )
+)
 # The shipped iiwa14 (the model ``load_robot("iiwa14")`` reads), parsed by Drake's own Parser.
 IIWA14_PACKAGE = "drake_collab_models"
 IIWA14_URL = f"package://{IIWA14_PACKAGE}/kuka_iiwa14/iiwa14.urdf"
@@ -148,6 +164,16 @@ def product_problem(*, restarts: int, max_iterations: int, workers: int | None) 
         max_iterations=max_iterations,
         workers=workers,
     )
+
+
+def kth_problem(folder: Path) -> tuple[CollaborativeDemo, HumanWorkspaceModel]:
+    """Column (k)'s take: the whole KTH sample at its recorded rate (the giver is the
+    robot), and the workspace model of the table-left cell (as problem (b))."""
+    from drake_collab.datasets import kth_handover
+
+    take = kth_handover(folder)
+    points = synthetic.workspace_recording(Cell.table_left(), num_points=2000, seed=0)
+    return take, HumanWorkspaceModel(random_state=0).fit(points)
 
 
 def restart_starts(
@@ -589,6 +615,46 @@ def column_c(
     }
 
 
+def column_k(folder: Path, robot: Robot, *, size: dict[str, Any], unit: float) -> dict[str, Any]:
+    """(k): the whole KTH take, every requirement on, with the tempo term and without it."""
+    if not folder.is_dir():
+        print(f"(k) skipped: no KTH sample at {folder}")
+        return {}
+    take, model = kth_problem(folder)
+    print(f"(k) KTH take: {take.num_frames} frames, {take.duration:.2f} s")
+    figures: dict[str, Any] = {"kth_frames": take.num_frames}
+    for label, tempo in (("kth", 1.0), ("kth_no_tempo", 0.0)):
+        scenario = product_problem(**size)
+        scenario = replace(scenario, weights=replace(scenario.weights, tempo=tempo))
+        result, seconds = run(take, model, robot, scenario)
+        describe(label, result, seconds, unit)
+        try:
+            retiming = result.retime(robot=robot)
+            retimed, slowdown = True, float(retiming.slowdown)
+            note = f"slowdown {slowdown:.2f} ({retiming.method})"
+        except DrakeCollabError as err:  # said, not fatal: the benchmark reports it
+            retimed, slowdown, note = False, None, f"FAILED: {err}"
+        records = result.requirements
+        met = "all met" if records.feasible else f"{len(records.unmet)} NOT met"
+        print(f"    requirements: {met}; retiming {note}")
+        for record in records:
+            print(f"    {record.describe()}")
+        figures |= {
+            f"{label}_s": seconds,
+            f"{label}_search_s": result.wall_time,
+            f"{label}_ik_solves": seconds / unit,
+            f"{label}_evaluations": result.evaluations,
+            f"{label}_reached": int(result.reachable.sum()),
+            f"{label}_feasible": bool(records.feasible),
+            f"{label}_unmet": [record.name for record in records.unmet],
+            f"{label}_retimed": retimed,
+            f"{label}_slowdown": slowdown,
+        }
+    figures["tempo_price"] = figures["kth_search_s"] / figures["kth_no_tempo_search_s"]
+    print(f"(k) search time with the tempo term / without: {figures['tempo_price']:.2f}x")
+    return figures
+
+
 def scaling(
     robot: Robot,
     demo: CollaborativeDemo,
@@ -639,7 +705,7 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
         nargs="+",
         choices=COLUMNS,
         default=list(COLUMNS),
-        help="the columns to run (default: a b c)",
+        help="the columns to run (default: a b c k)",
     )
     parser.add_argument(
         "--skip-paper",
@@ -667,6 +733,9 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
         type=int,
         default=50,
         help="single-frame Drake IK solves timed for the unit (default 50)",
+    )
+    parser.add_argument(
+        "--kth", type=Path, default=KTH, help=f"the KTH sample's folder for (k) (default {KTH})"
     )
     return parser.parse_args(argv)
 
@@ -743,6 +812,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 f"strong: {figures['default_cost']:.6g} vs {figures['strong_cost']:.6g}, "
                 f"{100 * figures['strong_cost_change']:+.3f} %"
             )
+    if "k" in args.columns:
+        figures |= column_k(args.kth, robot, size=size, unit=unit)
     if args.scaling:
         sizes = (25, 50, 100) if args.quick else (50, 100, 200, 400, 800)
         counts = (1, 2, 4) if args.quick else (1, 2, 4, 8, 16)
@@ -778,6 +849,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "strong_s",
         "strong_cost",
         "ik_solve_s",
+        "kth_s",
+        "kth_ik_solves",
+        "tempo_price",
     )
     print(json.dumps({k: figures.get(k) for k in keys} | {"details": figures}))
     return figures

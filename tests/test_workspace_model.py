@@ -86,6 +86,32 @@ def test_density_is_the_weighted_sum_of_gaussians(fitted):
     np.testing.assert_allclose(fitted.score_samples(pts), fitted.log_density(pts))
 
 
+def test_one_query_array_and_its_list_give_the_same_density(fitted):
+    # A float array skips sklearn's validation (the search's one query per step); a list
+    # goes through it: the two must agree to the bit.
+    x = np.array([0.4, 0.1])
+    assert fitted.density(x)[0] == fitted.density(x.tolist())[0]
+    np.testing.assert_array_equal(fitted.log_density_gradient(x),
+                                  fitted.log_density_gradient([x.tolist()]))  # fmt: skip
+    with pytest.raises(InvalidInputError, match="NaN"):
+        fitted.density(np.array([0.4, np.nan]))
+
+
+def test_a_refit_model_forgets_its_old_components():
+    # The factors of the covariances are kept between queries: a second fit must not
+    # answer with the first fit's.
+    pts = sample_mixture()
+    shift = np.zeros(pts.shape[1])
+    shift[0] = 2.0  # [m] along x
+    model = HumanWorkspaceModel(n_components=3, random_state=0).fit(pts)
+    before = model.density(pts[:5])
+    moved = model.fit(pts + shift).density(pts[:5] + shift)
+    np.testing.assert_allclose(moved, before, rtol=1e-6)
+    assert np.all(model.density(pts[:5]) < 1e-3 * before)
+    np.testing.assert_allclose(model.density(pts[:5]), closed_form_density(model, pts[:5, :2]),
+                               rtol=1e-10)  # fmt: skip
+
+
 @pytest.mark.parametrize("covariance_type", ["diag", "spherical", "tied"])
 def test_covariances_are_always_full_matrices(covariance_type):
     model = HumanWorkspaceModel(n_components=3, covariance_type=covariance_type, random_state=0)

@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import solve_triangular
-from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, DensityMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
@@ -79,6 +78,13 @@ _VERSION = 1
 _FITTED = ("weights_", "means_", "covariances_", "n_components_", "bic_",
            "n_components_grid_", "n_features_in_", "converged_")  # fmt: skip
 _PLAUSIBLE_HINT = "pass HumanWorkspaceModel(check_plausible=False) if they really are"
+
+
+def _logsumexp(a: np.ndarray, axis: int, *, keepdims: bool = False) -> np.ndarray:
+    """log Σ exp(a) along ``axis``, for finite ``a`` (scipy's costs 10× more per small call)."""
+    top = np.max(a, axis=axis, keepdims=True)
+    out = top + np.log(np.sum(np.exp(a - top), axis=axis, keepdims=True))
+    return out if keepdims else np.squeeze(out, axis=axis)
 
 
 def _full_covariances(gm: GaussianMixture, d: int) -> np.ndarray:
@@ -228,10 +234,22 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
     def _validated(self, X: npt.ArrayLike, *, fitting: bool) -> np.ndarray:
         """X as a finite (M, 2|3) float array, checked against dims (all its columns)."""
         d = _DIMS[self.dims]
-        try:
-            arr = check_array(X, dtype=np.float64, ensure_2d=fitting, input_name="X")
-        except (ValueError, TypeError) as e:
-            raise InvalidInputError(str(e)) from None
+        if (
+            not fitting
+            and isinstance(X, np.ndarray)
+            and X.dtype == np.float64
+            and X.ndim in (1, 2)
+            and X.size
+            and np.isfinite(X).all()
+        ):
+            # A query the search makes at every evaluation: already what check_array
+            # would return (which costs 10× the density itself).
+            arr = X
+        else:
+            try:
+                arr = check_array(X, dtype=np.float64, ensure_2d=fitting, input_name="X")
+            except (ValueError, TypeError) as e:
+                raise InvalidInputError(str(e)) from None
         if arr.ndim == 1:  # one point (x, y) or (x, y, z)
             arr = arr[None, :]
         if fitting and len(arr) < 2:
@@ -404,21 +422,18 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
         Both finite for every finite p: rows where the direct formula overflows
         (queries ~1e150 σ away) are recomputed by :meth:`_far_terms`.
         """
-        m, d = P.shape
-        k = len(self.weights_)
-        log_terms = np.empty((m, k))
-        pulls = np.empty((k, m, d)) if with_pulls else None
+        d = P.shape[1]
+        inverse, log_det = self._factors()
         with np.errstate(over="ignore", invalid="ignore"):
-            for i, (w, mu, cov) in enumerate(zip(self.weights_, self.means_,
-                                                 self.covariances_, strict=True)):  # fmt: skip
-                L = np.linalg.cholesky(cov)
-                z = solve_triangular(L, (P - mu).T, lower=True, check_finite=False)
-                log_det = 2.0 * np.sum(np.log(np.diag(L)))
-                log_terms[:, i] = np.log(w) - 0.5 * (
-                    d * np.log(2.0 * np.pi) + log_det + np.sum(z * z, axis=0)
-                )
-                if pulls is not None:
-                    pulls[i] = -solve_triangular(L.T, z, lower=False, check_finite=False).T
+            # z = L_i⁻¹ (p − μ_i) for every component and query at once (K, M, d): the
+            # search evaluates one query at a time, where per-component calls cost 10×.
+            z = np.einsum("kij,kmj->kmi", inverse, P[None, :, :] - self.means_[:, None, :])
+            log_terms = (
+                np.log(self.weights_)[:, None]
+                - 0.5 * (d * np.log(2.0 * np.pi) + log_det[:, None] + np.sum(z * z, axis=2))
+            ).T
+            # Σ_i⁻¹ (μ_i − p) = −L_i⁻ᵀ z.
+            pulls = -np.einsum("kji,kmj->kmi", inverse, z) if with_pulls else None
         far = ~np.all(np.isfinite(log_terms), axis=1)
         if pulls is not None:
             far |= ~np.all(np.isfinite(pulls), axis=(0, 2))
@@ -428,6 +443,24 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
             if pulls is not None:
                 pulls[:, far] = far_pulls
         return log_terms, pulls
+
+    def _factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """L_i⁻¹ (K, d, d) [1/m] and log det Σ_i (K,) of the fitted covariances Σ_i = L_i L_iᵀ.
+
+        Computed once for each fit (or load): kept with the covariances they belong to.
+        """
+        covariances = self.covariances_
+        cached = self.__dict__.get("_factors_of")
+        if cached is not None and cached[0] is covariances:
+            return cached[1], cached[2]
+        factors = np.linalg.cholesky(covariances)
+        eye = np.eye(covariances.shape[1])
+        inverse = np.stack(
+            [solve_triangular(L, eye, lower=True, check_finite=False) for L in factors]
+        )
+        log_det = 2.0 * np.sum(np.log(np.diagonal(factors, axis1=1, axis2=2)), axis=1)
+        self._factors_of = (covariances, inverse, log_det)
+        return inverse, log_det
 
     def _far_terms(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_component_terms` for far queries: scaled so nothing overflows, then capped."""
@@ -456,7 +489,7 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
         """Log density log p(x) for each point of X (M, 2|3) [m] or one point (2|3,); (M,)."""
         self._check_fitted()
         log_terms, _ = self._component_terms(self._points(X, fitting=False), with_pulls=False)
-        return logsumexp(log_terms, axis=1)
+        return _logsumexp(log_terms, axis=1)
 
     def log_density(self, x: npt.ArrayLike) -> np.ndarray:
         """log p(x) for x (M, 2|3) [m] or one point (2|3,); shape (M,) ((1,) for one point)."""
@@ -473,7 +506,7 @@ class HumanWorkspaceModel(DensityMixin, BaseEstimator):
         P = X[:, : _DIMS[self.dims]]
         log_terms, pulls = self._component_terms(P, with_pulls=True)
         assert pulls is not None
-        r = np.exp(log_terms - logsumexp(log_terms, axis=1, keepdims=True))
+        r = np.exp(log_terms - _logsumexp(log_terms, axis=1, keepdims=True))
         # Far queries' capped log terms can be equal to the last bit, so that
         # logsumexp loses its log K: renormalise those rows (the others sum to 1).
         total = r.sum(axis=1, keepdims=True)
