@@ -82,10 +82,6 @@ RAD2METER = 0.1  # B*'s EEPoseTerm rad2meter: rotation components are scaled by 
 SAFE_DISTANCE = 0.05  # [m] B*'s sd_safe (self pairs and the ground plane)
 CHAIN_GAP = 3  # self pairs: links this many joints apart or more
 CRITERIA = ("pose", "self", "ground", "step", "limits")
-# First-frame seeds the path solve chooses its branch among (B* draws up to 25 random IK
-# initialisations per path): measured at the generating placement, 16 lift the paths
-# reached within the step bound from 5 to 10 of 16 (iiwa14, UR10e; 8 and 64 waypoints).
-BRANCH_SEEDS = 64
 DISTANCE_CAP = 0.5  # [m] signed distances are only computed up to this
 
 # B*'s reported figures. The stored copies reachable here (the arXiv HTML front matter, the
@@ -450,7 +446,7 @@ def bstar_scenario(restarts: int, seed: int) -> Scenario:
     return Scenario(
         robot=None,
         ik=ik,
-        batch=BatchIkConfig(smoothness=0.1, branch_seeds=BRANCH_SEEDS),
+        batch=BatchIkConfig(smoothness=0.1),
         clearance=ClearanceConfig(self_margin=SAFE_DISTANCE),
         requirements=RequirementsConfig(joint_margin=0.0, max_joint_step=MAX_STEP),
         restarts=restarts,

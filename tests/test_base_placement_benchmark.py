@@ -117,7 +117,5 @@ def test_the_bstar_settings_are_inside_bstars_thresholds(bench):
     assert scenario.requirements.max_joint_step == bench.MAX_STEP
     assert scenario.clearance.self_margin == bench.SAFE_DISTANCE
     assert scenario.batch.smooth
-    # The first frame's branch is chosen among seeds, as B* draws IK initialisations.
-    assert scenario.batch.branch_seeds == bench.BRANCH_SEEDS > 0
     with pytest.raises(ValueError, match="criteria must be one of"):
         bench.place(None, None, 0, criteria="ours")

@@ -40,8 +40,6 @@ def test_defaults_are_the_settings_the_cost_always_used():
         smoothness=0.0,
         step_bound=None,
         step_weight=1.0e3,
-        # The first frame from the rest posture unless asked (the branch choice is an option).
-        branch_seeds=0,
     )
     assert {f.name: getattr(config, f.name) for f in fields(config)} == expected
 
@@ -55,7 +53,7 @@ def test_yaml_round_trip():
                                    hessian="exact")  # fmt: skip
     config = BatchIkConfig(damping=1e-3, restarts=4, max_jump=0.25, max_sweeps=2)
     assert yaml_load_typed(schema=BatchIkConfig, data=yaml_dump_typed(config)) == config
-    smooth = BatchIkConfig(smoothness=0.1, step_bound=0.19, step_weight=50.0, branch_seeds=16)
+    smooth = BatchIkConfig(smoothness=0.1, step_bound=0.19, step_weight=50.0)
     assert yaml_load_typed(schema=BatchIkConfig, data=yaml_dump_typed(smooth)) == smooth
     assert smooth.smooth and BatchIkConfig(step_bound=0.2).smooth and not config.smooth
     assert yaml_load_typed(schema=BatchIkConfig, data="{}") == BatchIkConfig()
@@ -69,8 +67,6 @@ def test_yaml_round_trip():
         (dict(restarts=True), "restarts must be an integer"),
         (dict(restarts=-1), "restarts must be >= 0"),
         (dict(max_sweeps=-2), "max_sweeps must be >= 0"),
-        (dict(branch_seeds=-1), "branch_seeds must be >= 0"),
-        (dict(branch_seeds=4.0), "branch_seeds must be an integer"),
         (dict(tolerance=0.0), "tolerance must be a finite number > 0"),
         (dict(tolerance=math.nan), "tolerance must be a finite number > 0"),
         (dict(damping=-1e-6), "damping must be a finite number > 0"),

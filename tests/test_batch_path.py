@@ -11,13 +11,7 @@ import numpy as np
 import pytest
 
 from drake_collab import IkConfig, InvalidInputError
-from drake_collab.batch import (
-    KinematicChain,
-    choose_branch,
-    ik_sensitivities,
-    solve_batch,
-    solve_path_batch,
-)
+from drake_collab.batch import KinematicChain, ik_sensitivities, solve_batch, solve_path_batch
 from drake_collab.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix
 from drake_collab.schema.solvers import placement_ik_config
 
@@ -164,76 +158,6 @@ def test_bad_repair_settings_are_refused(chain):
         solve_path_batch(chain, positions, max_jump=0.0)
     with pytest.raises(InvalidInputError, match="max_jump must be > 0 and max_sweeps >= 0"):
         solve_path_batch(chain, positions, max_sweeps=-1)
-
-
-# -- the first frame's branch, chosen among seeds ------------------------------------------
-
-
-def _limit_path(robot, num: int = 24) -> np.ndarray:
-    """q5 and q7 turn together from 1.5 to 0 rad with q6 = 0.5.
-
-    On the other wrist branch (q5, q7 − π, −q6) the path runs from −1.64 to
-    −3.14 rad: past q5's limit (−2.97 rad) and q7's (−3.05 rad) for its last
-    frames, so a path begun on that branch cannot reach them without jumping back
-    to this one.
-    """
-    s = np.linspace(0.0, 1.0, num)
-    q = np.tile(robot.rest_posture, (num, 1))
-    q[:, 4] = q[:, 6] = 1.5 * (1.0 - s)
-    q[:, WRIST] = 0.5
-    return q
-
-
-def test_branch_seeds_are_fixed_and_inside_the_limits(chain):
-    from drake_collab.batch.path import branch_seeds_of
-
-    seeds = branch_seeds_of(chain, 16)
-    assert seeds.shape == (16, chain.num_joints)
-    assert np.all(seeds >= chain.lower_limits) and np.all(seeds <= chain.upper_limits)
-    np.testing.assert_array_equal(seeds, branch_seeds_of(chain, 16))  # no random state
-    np.testing.assert_array_equal(branch_seeds_of(chain, 4), seeds[:4])  # a prefix of more
-    assert len(np.unique(seeds.round(6), axis=0)) == 16  # spread, not repeated
-    assert branch_seeds_of(chain, 0).shape == (0, chain.num_joints)
-
-
-def test_the_branch_the_whole_path_follows_is_chosen_wherever_it_is_listed(iiwa, chain):
-    q_path = _limit_path(iiwa)
-    positions, quaternions = _targets(chain, q_path)
-    options = dict(max_iterations=100, tolerance=1e-9, damping=1e-6, max_step=0.3)
-    flipped = _flip(q_path[0])
-    for order in ((flipped, q_path[0]), (q_path[0], flipped)):
-        best, q0 = choose_branch(chain, positions, quaternions, np.array(order), config=SOFT,
-                                 max_jump=MAX_JUMP, options=options)  # fmt: skip
-        assert np.allclose(order[best], q_path[0])
-        assert np.sign(q0[WRIST]) == np.sign(q_path[0, WRIST])  # its answer is on that branch
-    # Equal candidates: the earlier one.
-    same = np.array([q_path[0], q_path[0]])
-    best, _ = choose_branch(chain, positions, quaternions, same, config=SOFT, max_jump=MAX_JUMP,
-                            options=options)  # fmt: skip
-    assert best == 0
-
-
-def test_branch_seeds_find_the_branch_a_bad_start_misses(iiwa, chain):
-    q_path = _limit_path(iiwa)
-    positions, quaternions = _targets(chain, q_path)
-    flipped = _flip(q_path[0])
-    # Begun on the other branch (no repair), the path stops at the limits where that
-    # branch ends, and its last frames miss their targets.
-    plain = solve_path_batch(chain, positions, quaternions, q_start=flipped, config=SOFT,
-                             max_sweeps=0)  # fmt: skip
-    assert not plain.success[-1] and plain.success[0]
-    chosen = solve_path_batch(chain, positions, quaternions, q_start=flipped, config=SOFT,
-                              max_sweeps=0, branch_seeds=16, sensitivities=True)  # fmt: skip
-    assert chosen.success.all()
-    assert _jumps(chosen.q).max() < MAX_JUMP
-    # (Not necessarily the generating branch: the 7-DoF arm has others that follow it.)
-    assert np.abs(chosen.q[0] - plain.q[0]).max() > MAX_JUMP
-    _check_the_answers_describe_q(chain, chosen, positions, quaternions)
-
-
-def test_path_settings_that_cannot_hold_are_refused(chain):
-    positions = np.zeros((2, 3)) + [0.5, 0.0, 0.5]
-    with pytest.raises(InvalidInputError, match="branch_seeds must be >= 0"):
-        solve_path_batch(chain, positions, branch_seeds=-1)
+    # Frames stopped at tolerance are no stationary points to differentiate.
     with pytest.raises(InvalidInputError, match="sensitivities need converged frames"):
         solve_path_batch(chain, positions, stop_at_tolerance=True, sensitivities=True)

@@ -79,14 +79,11 @@ def test_the_step_bound_holds_where_the_path_allows_it(chain, walk):
     assert answer.success.all()
 
 
-# With branch seeds the first frame's branch is chosen at every θ: the choice is
-# constant near θ, so the gradient is still exact there.
-@pytest.mark.parametrize("branch_seeds", [0, 8])
-def test_the_coupled_gradient_matches_finite_differences(iiwa, walk, monkeypatch, branch_seeds):
+def test_the_coupled_gradient_matches_finite_differences(iiwa, walk, monkeypatch):
     _, path = walk
     demo = CollaborativeDemo.tool_path(path)
-    batch = BatchIkConfig(smoothness=0.1, tolerance=1e-11, branch_seeds=branch_seeds)
-    cost = PlacementCost(iiwa, demo, None, ik_config=_config(), batch_config=batch)
+    cost = PlacementCost(iiwa, demo, None, ik_config=_config(),
+                         batch_config=BatchIkConfig(smoothness=0.1, tolerance=1e-11))  # fmt: skip
     theta = np.array([0.04, -0.03, 0.08])
     breakdown, gradient = cost.evaluate_with_gradient(theta)
     assert breakdown.ik is not None and breakdown.ik.success.all()

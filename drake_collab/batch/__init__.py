@@ -35,8 +35,7 @@ Modules, one concept each:
 * ``solve``: :func:`solve_batch` (B independent frames, random restarts) and
   :func:`solve_trajectory_batch` (a path as positions + (w, x, y, z)
   quaternions, like :func:`drake_collab.solve_trajectory_ik`); :class:`BatchIkResult`.
-* ``path``: :func:`solve_path_batch`, a path kept on one IK branch (branch repair);
-  :func:`choose_branch` picks the first frame's branch among fixed seeds.
+* ``path``: :func:`solve_path_batch`, a path kept on one IK branch (branch repair).
 * ``smooth``: :func:`solve_smooth_path`, a path's frames solved together with a
   smoothness term (and optionally a hinge on each joint's step), banded Newton
   steps; :class:`PathCoupling` couples the per-frame sensitivities.
@@ -54,7 +53,7 @@ batch-first.
 """
 
 from drake_collab.batch.chain import KinematicChain
-from drake_collab.batch.path import choose_branch, solve_path_batch
+from drake_collab.batch.path import solve_path_batch
 from drake_collab.batch.sensitivities import IkSensitivities, ik_sensitivities
 from drake_collab.batch.smooth import PathCoupling, solve_smooth_path
 from drake_collab.batch.solve import BatchIkResult, solve_batch, solve_trajectory_batch
@@ -66,7 +65,6 @@ __all__ = [
     "IkSensitivities",
     "KinematicChain",
     "PathCoupling",
-    "choose_branch",
     "ik_sensitivities",
     "solve_batch",
     "solve_path_batch",

@@ -1,8 +1,4 @@
-"""Batched soft IK of a path on one branch of the arm's IK: :func:`solve_path_batch`.
-
-The branch is the first frame's: :func:`choose_branch` picks it among fixed seeds
-by how well the whole path follows from it.
-"""
+"""Batched soft IK of a path on one branch of the arm's IK: :func:`solve_path_batch`."""
 
 from __future__ import annotations
 
@@ -19,87 +15,7 @@ from drake_collab.exceptions import InvalidInputError
 from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.schema.solvers import IkConfig
 
-__all__ = ["branch_seeds_of", "choose_branch", "solve_path_batch"]
-
-# A joint with no limit (continuous) is sampled over one turn.
-_UNBOUNDED = np.pi
-# LM iterations per frame of the branch screen (the same choices as 100 on B*'s paths,
-# iiwa14 and UR10e, 8 and 64 waypoints, in half the time).
-_SCREEN_ITERATIONS = 25
-
-
-def branch_seeds_of(chain: KinematicChain, count: int) -> np.ndarray:
-    """``count`` first-frame seeds (count, n) [rad or m] spread over the joint box.
-
-    The first ``count`` points after the origin of the unscrambled Halton
-    sequence, scaled into the limits (±π for a joint with none): fixed, no
-    random state, so φ stays a function of θ alone and reruns are exact.
-    """
-    from scipy.stats import qmc  # (scipy's import is slow; only the branch choice needs it)
-
-    n = len(chain.rest_posture)
-    lower = np.where(np.isfinite(chain.lower_limits), chain.lower_limits, -_UNBOUNDED)
-    upper = np.where(np.isfinite(chain.upper_limits), chain.upper_limits, _UNBOUNDED)
-    if count <= 0:
-        return np.zeros((0, n))
-    unit = qmc.Halton(d=n, scramble=False).random(int(count) + 1)[1:]
-    return lower + unit * (upper - lower)
-
-
-def choose_branch(
-    chain: KinematicChain,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None,
-    candidates: np.ndarray,
-    *,
-    config: IkConfig | None,
-    max_jump: float,
-    options: dict[str, Any],
-) -> tuple[int, np.ndarray]:
-    """The first-frame seed (index into ``candidates`` (K, n)) the path follows best from.
-
-    Each candidate's first frame is solved from it and every other frame from
-    that answer (the path solve's own first step), all K × N frames in one
-    batched solve, each stopping once within tolerance; the best reaches the
-    most frames, then has the fewest jumps beyond ``max_jump`` [rad or m]
-    between consecutive frames, then the lowest summed soft-IK objective (ties:
-    the earlier candidate). The path solve, its branch repair and any smoothing
-    then start from the chosen one.
-
-    Returns the index and the chosen candidate's first-frame answer (n,).
-    """
-    k, n_frames = len(candidates), len(positions)
-    rotations = None if quaternions is None else quaternion_to_matrix(quaternions)
-    # A screen: each frame only has to show whether it reaches its target from there.
-    screen = {
-        **options,
-        "restarts": 0,
-        "stop_at_tolerance": True,
-        "max_iterations": min(
-            int(options.get("max_iterations", _SCREEN_ITERATIONS)), _SCREEN_ITERATIONS
-        ),
-    }
-    first = solve_batch(
-        chain, np.repeat(positions[:1], k, axis=0),
-        None if rotations is None else np.repeat(rotations[:1], k, axis=0),
-        candidates, config=config, **screen,
-    )  # fmt: skip
-    q = first.q[:, None, :]
-    reached = first.success.astype(int)
-    objective = first.objective.copy()
-    if n_frames > 1:
-        rest = solve_batch(
-            chain, np.tile(positions[1:], (k, 1)),
-            None if rotations is None else np.tile(rotations[1:], (k, 1, 1)),
-            np.repeat(first.q, n_frames - 1, axis=0), config=config, **screen,
-        )  # fmt: skip
-        q = np.concatenate([q, rest.q.reshape(k, n_frames - 1, -1)], axis=1)
-        reached = reached + rest.success.reshape(k, -1).sum(axis=1)
-        objective = objective + rest.objective.reshape(k, -1).sum(axis=1)
-    jumps = (np.abs(np.diff(q, axis=1)).max(axis=2, initial=0.0) > max_jump).sum(axis=1)
-    # np.lexsort sorts by its last key first; it is stable, so ties keep the earlier seed.
-    best = int(np.lexsort((objective, jumps, -reached))[0])
-    return best, first.q[best]
+__all__ = ["solve_path_batch"]
 
 
 def solve_path_batch(
@@ -118,7 +34,6 @@ def solve_path_batch(
     max_step: float | None = 0.3,
     restarts: int = 0,
     hessian: str = "hybrid",
-    branch_seeds: int = 0,
     stop_at_tolerance: bool = False,
 ) -> BatchIkResult:
     """Soft IK of a path that stays on one branch of the arm's IK, as a robot would.
@@ -133,12 +48,6 @@ def solve_path_batch(
     ``max_sweeps`` times. Consecutive frames of a recording (≥ 8 Hz) move a
     joint far less than ``max_jump``.
 
-    With ``branch_seeds`` = K > 0 the first frame's seed is chosen among
-    ``q_start`` and K fixed seeds spread over the joint box
-    (:func:`branch_seeds_of`) by :func:`choose_branch`: a path from a random joint
-    path (B*'s benchmark) is often followed on another branch than the rest
-    posture's, and only that branch reaches it all within the step bound.
-
     Args:
         chain: the robot's chain.
         positions: (N, 3) targets [m]; quaternions: (N, 4) (w, x, y, z) or None.
@@ -146,7 +55,6 @@ def solve_path_batch(
         config: soft-IK weights and tolerances (see :func:`solve_batch`).
         max_jump: largest joint change between consecutive frames left alone [rad or m].
         max_sweeps: re-solves at most.
-        branch_seeds: first-frame seeds tried besides ``q_start`` (0: none).
         stop_at_tolerance: every frame stops once within the config's tolerances
             (a start for :func:`~drake_collab.batch.solve_smooth_path`, which
             converges the frames together; no sensitivities then).
@@ -161,8 +69,6 @@ def solve_path_batch(
         raise InvalidInputError("max_jump must be > 0 and max_sweeps >= 0")
     if stop_at_tolerance and sensitivities:
         raise InvalidInputError("sensitivities need converged frames: not with stop_at_tolerance")
-    if int(branch_seeds) < 0:
-        raise InvalidInputError(f"branch_seeds must be >= 0, got {branch_seeds}")
     seed = chain.rest_posture if q_start is None else np.asarray(q_start, dtype=float)
     options: dict[str, Any] = dict(
         max_iterations=max_iterations,
@@ -187,12 +93,6 @@ def solve_path_batch(
             if value is not None:
                 value[frames] = getattr(retry, f.name)
 
-    if int(branch_seeds) > 0:
-        candidates = np.vstack(
-            [np.broadcast_to(seed, (1, len(seed))), branch_seeds_of(chain, int(branch_seeds))]
-        )
-        _, seed = choose_branch(chain, positions, quats, candidates, config=config,
-                                max_jump=max_jump, options=options)  # fmt: skip
     # The first frame picks the branch; every frame then starts on it.
     first = solve_batch(
         chain, positions[:1], None if quats is None else quaternion_to_matrix(quats[:1]), seed,

@@ -58,13 +58,6 @@ class BatchIkConfig:
             the path solve's branch repair then also undoes jumps beyond it
             (``max_jump`` at most s). None: no bound.
         step_weight: w_h [objective / rad²] of that hinge.
-        branch_seeds: K > 0: the path solve's first frame starts from whichever
-            of the rest posture and K fixed seeds spread over the joint box the
-            whole path follows best from (most frames reached, then fewest jumps
-            beyond ``max_jump``, then the lowest objective;
-            :func:`~drake_collab.batch.choose_branch`), one more batched solve
-            of K × N frames per evaluation. For tool paths from random joint
-            paths, which use any branch of the arm's IK. 0: the rest posture.
     """
 
     max_iterations: int = 100
@@ -78,13 +71,10 @@ class BatchIkConfig:
     smoothness: float = 0.0
     step_bound: float | None = None
     step_weight: float = 1.0e3
-    branch_seeds: int = 0
 
     def validate(self) -> "BatchIkConfig":
         """Raise ``ConfigError`` on an invalid setting; return self."""
-        for name, least in (
-            ("max_iterations", 1), ("restarts", 0), ("max_sweeps", 0), ("branch_seeds", 0),
-        ):  # fmt: skip
+        for name, least in (("max_iterations", 1), ("restarts", 0), ("max_sweeps", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                 raise ConfigError(f"BatchIkConfig.{name} must be an integer, got {shown(value)}")
@@ -147,13 +137,12 @@ class BatchIkConfig:
         }
 
     def path_options(self) -> dict[str, Any]:
-        """:meth:`solver_options` plus ``max_jump``, ``max_sweeps`` and ``branch_seeds``, for
+        """:meth:`solver_options` plus ``max_jump`` and ``max_sweeps``, for
         :func:`~drake_collab.batch.solve_path_batch`."""
         return {
             **self.solver_options(),
             "max_jump": float(self.max_jump),
             "max_sweeps": int(self.max_sweeps),
-            "branch_seeds": int(self.branch_seeds),
         }
 
 
