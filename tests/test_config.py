@@ -118,6 +118,17 @@ def test_search_settings_load(tmp_path):
         load_scenario(bad)
 
 
+def test_pruning_loads_and_is_checked(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("prune_at: [3, 9]\n")
+    assert load_scenario(path).prune_at == [3, 9]
+    assert Scenario.from_yaml(Scenario(prune_at=[]).to_yaml()).prune_at == []
+    assert Scenario().prune_at == [5, 15]
+    for bad in ([5, 5], [0], [15, 5], [2.5]):
+        with pytest.raises(ConfigError, match="prune_at must be a list of increasing"):
+            Scenario(prune_at=bad).validate()
+
+
 def test_overrides_know_the_fields():
     assert Scenario().with_overrides(restarts=3).restarts == 3
     with pytest.raises(ConfigError, match="restart"):

@@ -424,3 +424,39 @@ def test_a_worker_killed_by_the_os_raises_instead_of_hanging(iiwa):
             keyframes=None,
             progress=False,
         )
+
+
+def test_the_search_stage_sets_aside_the_worse_half_of_the_restarts(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    seen: list[tuple[int, int, float]] = []
+
+    def callback(restart, iteration, theta, cost):
+        seen.append((restart, iteration, cost))
+        return True
+
+    result = optimize_placement(demo, model, robot=iiwa, restarts=4, refine=2, prune_at=[2],
+                                max_iterations=6, callback=callback, progress=False)  # fmt: skip
+    aside = [k for k, h in enumerate(result.history) if "set aside at 2 iterations" in h.stop_reason]
+    # The worse half of those still descending at 2 iterations, never below `refine`.
+    going = [k for k, h in enumerate(result.history) if k not in aside]
+    assert len(aside) <= 2 and len(going) >= 2
+    for k in aside:
+        history = result.history[k]
+        assert len(history.costs) == 3  # the start and its two iterates, no more
+        # Every restart that went on was at least as good at that point.
+        for j in going:
+            if len(result.history[j].costs) > 3:
+                assert result.history[j].costs[2] <= history.costs[2]
+    # The callback is told each restart by its own number, in the later round too: the
+    # second round (where the numbers start again from a lower one) has only those going on.
+    numbers = [restart for restart, _, _ in seen]
+    assert set(numbers) == set(range(4))
+    boundary = next(k for k in range(1, len(numbers)) if numbers[k] < numbers[k - 1])
+    assert set(numbers[boundary:]) <= set(going)
+
+
+def test_no_pruning_keeps_every_restart_descending(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    result = optimize_placement(demo, model, robot=iiwa, restarts=3, prune_at=[],
+                                max_iterations=4, progress=False)  # fmt: skip
+    assert not any("set aside" in h.stop_reason for h in result.history)

@@ -19,6 +19,7 @@ takes it (``scenario=``), every saved result carries it, and
     seed: 0
     workers: null        # null: one process per core
     keyframes: 40        # null: search on every frame, cold
+    prune_at: [5, 15]    # the worse half of the restarts set aside after 5, then 15 iterations
     starts: [[0.4, -0.2, 0.8]]   # also start here, [x m, y m, yaw rad] (default: none)
 """
 
@@ -114,6 +115,10 @@ class Scenario:
         max_iterations: descent iterations per restart at most (≥ 0).
         keyframes: frames of the search stage (≥ 2); None: no search stage.
         refine: restarts finished on every frame after the search stage (≥ 1).
+        prune_at: iterations of the search stage after which the worse half of the
+            restarts still descending is set aside (successive halving; never below
+            ``refine`` restarts), increasing; [] keeps every restart descending. The
+            restarts set aside stay candidates of the requirements' search.
         starts: placements the search starts from besides the random restarts,
             each [x m, y m, yaw rad] inside the bounds (a take's own θ*, say,
             for one placement of several takes); each is finished on every frame.
@@ -148,6 +153,7 @@ class Scenario:
     max_iterations: int = 100
     keyframes: int | None = 40
     refine: int = 2
+    prune_at: list[int] = field(default_factory=lambda: [5, 15])
     starts: list[list[float]] = field(default_factory=list)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     requirements: RequirementsConfig = field(default_factory=RequirementsConfig)
@@ -214,6 +220,16 @@ class Scenario:
         if not isinstance(self.check_plausible, bool):
             raise ConfigError(
                 f"check_plausible must be true or false, got {self.check_plausible!r}"
+            )
+        prune = self.prune_at
+        if (
+            not isinstance(prune, list)
+            or not all(_is_int(v) and v >= 1 for v in prune)
+            or any(b <= a for a, b in zip(prune, prune[1:], strict=False))
+        ):
+            raise ConfigError(
+                f"prune_at must be a list of increasing iteration counts >= 1 "
+                f"(e.g. [5, 15]; [] for none), got {shown(prune)}"
             )
         if not isinstance(self.starts, list):
             raise ConfigError(f"starts must be a list of [x, y, yaw], got {shown(self.starts)}")

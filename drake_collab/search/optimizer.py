@@ -51,7 +51,12 @@ from drake_collab.search.evaluator import AnyCost, for_each_take, take_costs
 from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.lexicographic import ConstrainedSearch
 from drake_collab.search.methods import CostEvaluator
-from drake_collab.search.restarts import random_starts, run_restarts, worker_count
+from drake_collab.search.restarts import (
+    pruned_restarts,
+    random_starts,
+    run_restarts,
+    worker_count,
+)
 from drake_collab.workspace import plausibility
 from drake_collab.workspace.density import WorkspaceDensity
 
@@ -400,8 +405,15 @@ def _search(
         # frame from where it is, so θ* is never worse than it (descent never
         # goes up).
         staged = starts[: len(starts) - len(given)] if coarse is not None else starts
-        runs = run_restarts(search, staged, bounds, scenario.descent, max_iterations, workers,
-                         callback, bar)  # fmt: skip
+        if coarse is not None:
+            # The search stage by successive halving: restarts far behind after a few
+            # iterations are set aside (their end points stay candidates).
+            runs = pruned_restarts(search, staged, bounds, scenario.descent, max_iterations,
+                                   workers, callback, bar, prune_at=scenario.prune_at,
+                                   keep=scenario.refine)  # fmt: skip
+        else:
+            runs = run_restarts(search, staged, bounds, scenario.descent, max_iterations,
+                                workers, callback, bar)  # fmt: skip
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
             # optimum of the full-resolution φ, whatever the keyframes said.

@@ -6,7 +6,7 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -88,9 +88,11 @@ def _restarts_in_series(
     max_iterations: int,
     callback: PlacementCallback | None,
     bar: tqdm,
+    labels: list[int] | None = None,
 ) -> list[RestartRun]:
     runs = []
-    for restart, theta0 in enumerate(starts):
+    for k, theta0 in enumerate(starts):
+        restart = k if labels is None else labels[k]
         done = 0
 
         def on_iteration(iteration: int, theta: np.ndarray, value: float,
@@ -189,9 +191,81 @@ def run_restarts(
     workers: int,
     callback: PlacementCallback | None,
     bar: tqdm,
+    labels: list[int] | None = None,
 ) -> list[RestartRun]:
+    """One descent from each start; ``labels``: the restarts' numbers the callback is told
+    (default 0, 1, …)."""
     if workers > 1 and len(starts) > 1:
         return _restarts_in_processes(
             evaluator, starts, bounds, descent, max_iterations, min(workers, len(starts)), bar
         )
-    return _restarts_in_series(evaluator, starts, bounds, descent, max_iterations, callback, bar)
+    return _restarts_in_series(
+        evaluator, starts, bounds, descent, max_iterations, callback, bar, labels
+    )
+
+
+def pruned_restarts(
+    evaluator: CostEvaluator,
+    starts: list[np.ndarray],
+    bounds: PlacementBounds,
+    descent: DescentConfig,
+    max_iterations: int,
+    workers: int,
+    callback: PlacementCallback | None,
+    bar: tqdm,
+    *,
+    prune_at: list[int],
+    keep: int,
+) -> list[RestartRun]:
+    """The restarts by successive halving: all descend to the first of ``prune_at``
+    (iterations), then the better half of those still descending (never fewer than
+    ``keep``) go on to the next, and so on up to ``max_iterations``.
+
+    A restart set aside keeps its partial descent (its end point stays a candidate);
+    one that stopped by itself (converged) is not continued but still ranks. Every
+    continuation starts its descent afresh from where the last one ended (no BFGS
+    memory carried over). Measured on the paper's problem (200 frames, 8 restarts):
+    234 evaluations instead of 804, φ* 1.70889 against 1.70899 (BUILD_NOTES).
+    """
+    marks = [m for m in prune_at if 0 < m < max_iterations] + [max_iterations]
+    runs: list[RestartRun | None] = [None] * len(starts)
+    descending = list(range(len(starts)))
+    done = 0
+    for mark in marks:
+        resumed = [runs[i] for i in descending]
+        thetas = [starts[i] if run is None else run.history.thetas[-1]
+                  for i, run in zip(descending, resumed, strict=True)]  # fmt: skip
+        more = run_restarts(evaluator, thetas, bounds, descent, mark - done, workers, callback,
+                            bar, labels=descending)  # fmt: skip
+        # (The callback can stop the restarts in series early: fewer runs came back.)
+        for i, run, new in zip(descending, resumed, more, strict=False):
+            runs[i] = new if run is None else run.continued_by(new, f"continued at {done}")
+        done = mark
+        if any(run.stopped for run in more):
+            return [run for run in runs if run is not None]  # the ones that ran, in order
+        if mark == max_iterations:
+            break
+        going = [i for i, new in zip(descending, more, strict=True)
+                 if new.history.stop_reason == "max_iterations"]  # fmt: skip
+        ranked = sorted(going, key=lambda i: _final_total(runs[i]))
+        survivors = min(len(ranked), max(keep, (len(ranked) + 1) // 2))
+        # Those converged or set aside run no more: their part of the bar is done.
+        bar.update((len(descending) - survivors) * (max_iterations - done))
+        for i in ranked[survivors:]:
+            run = runs[i]
+            assert run is not None
+            runs[i] = RestartRun(
+                replace(run.history, stop_reason=f"{run.history.stop_reason}; set aside at "
+                        f"{done} iterations (the worse half)"),
+                run.final, run.evaluations, run.frame_solves,
+            )  # fmt: skip
+        descending = sorted(ranked[:survivors])
+        if not descending:
+            break
+    assert all(run is not None for run in runs)
+    return runs  # type: ignore[return-value]
+
+
+def _final_total(run: RestartRun | None) -> float:
+    assert run is not None
+    return float(run.final.total)
