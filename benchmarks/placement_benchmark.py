@@ -11,6 +11,8 @@ Columns (``--columns a b c k``, all by default):
   no comfort wall, no tempo, no clearance term), ``ik.joint_margin = 0``, no
   cell, collision-blind, ``requirements.constrained = False``. The default runs
   before and after the paper run (the machine is shared): its time is the mean.
+  A third row runs the default with ``prune_at=[5, 15]`` (successive halving
+  of the restarts, opt-in).
 * (b) **the product**: the default with every requirement on: the 10° joint
   margin, ``Cell.table_left()``, self-collision and partner clearance, the
   comfort wall, the tempo term (α_tempo = 1) and the constrained search; its
@@ -105,6 +107,7 @@ from drake_collab.search.optimizer import default_bounds
 from drake_collab.search.restarts import random_starts
 
 COLUMNS = ("a", "b", "c", "k")
+PRUNE_AT = [5, 15]  # column (a)'s opt-in row: Scenario.prune_at
 # The KTH sample beside the project (as the tests read it), or $DRAKE_COLLAB_KTH.
 KTH = Path(
     os.environ.get(
@@ -522,6 +525,16 @@ def column_a(
         figures.update(_run_figures("paper", result, final, starts), paper_s=paper_s)
     default_s = float(np.mean(runs))
     figures.update(default_s=default_s, default_runs_s=runs)
+    # A lever, opt-in: successive halving of the search stage's restarts.
+    pruned, pruned_s = run(demo, model, robot, replace(default_scenario, prune_at=PRUNE_AT))
+    describe("pruned", pruned, pruned_s, unit)
+    figures.update(_run_figures("pruned", pruned, final, starts), pruned_s=pruned_s)
+    figures["pruned_cost_change"] = (figures["pruned_cost"] - default_cost) / abs(default_cost)
+    print(
+        f"(a) prune_at={PRUNE_AT}: {default_s / pruned_s:.2f}x the default's speed, "
+        f"{default.evaluations / max(pruned.evaluations, 1):.2f}x fewer evaluations, cost "
+        f"{100 * figures['pruned_cost_change']:+.3f} %"
+    )
     if paper:
         figures.update(
             ratio=figures["paper_s"] / default_s,
@@ -849,6 +862,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "strong_s",
         "strong_cost",
         "ik_solve_s",
+        "pruned_s",
+        "pruned_cost",
         "kth_s",
         "kth_ik_solves",
         "tempo_price",

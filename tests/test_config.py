@@ -123,7 +123,7 @@ def test_pruning_loads_and_is_checked(tmp_path):
     path.write_text("prune_at: [3, 9]\n")
     assert load_scenario(path).prune_at == [3, 9]
     assert Scenario.from_yaml(Scenario(prune_at=[]).to_yaml()).prune_at == []
-    assert Scenario().prune_at == [5, 15]
+    assert Scenario().prune_at == []  # every restart descends unless asked
     for bad in ([5, 5], [0], [15, 5], [2.5]):
         with pytest.raises(ConfigError, match="prune_at must be a list of increasing"):
             Scenario(prune_at=bad).validate()

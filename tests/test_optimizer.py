@@ -436,7 +436,9 @@ def test_the_search_stage_sets_aside_the_worse_half_of_the_restarts(iiwa):
 
     result = optimize_placement(demo, model, robot=iiwa, restarts=4, refine=2, prune_at=[2],
                                 max_iterations=6, callback=callback, progress=False)  # fmt: skip
-    aside = [k for k, h in enumerate(result.history) if "set aside at 2 iterations" in h.stop_reason]
+    aside = [
+        k for k, h in enumerate(result.history) if "set aside at 2 iterations" in h.stop_reason
+    ]
     # The worse half of those still descending at 2 iterations, never below `refine`.
     going = [k for k, h in enumerate(result.history) if k not in aside]
     assert len(aside) <= 2 and len(going) >= 2

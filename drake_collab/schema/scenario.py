@@ -19,7 +19,8 @@ takes it (``scenario=``), every saved result carries it, and
     seed: 0
     workers: null        # null: one process per core
     keyframes: 40        # null: search on every frame, cold
-    prune_at: [5, 15]    # the worse half of the restarts set aside after 5, then 15 iterations
+    prune_at: [5, 15]    # set the worse half of the restarts aside after 5, then 15 iterations
+                         # (default []: every restart descends to its end)
     starts: [[0.4, -0.2, 0.8]]   # also start here, [x m, y m, yaw rad] (default: none)
 """
 
@@ -117,8 +118,12 @@ class Scenario:
         refine: restarts finished on every frame after the search stage (≥ 1).
         prune_at: iterations of the search stage after which the worse half of the
             restarts still descending is set aside (successive halving; never below
-            ``refine`` restarts), increasing; [] keeps every restart descending. The
-            restarts set aside stay candidates of the requirements' search.
+            ``refine`` restarts), increasing; [] (the default) keeps every restart
+            descending. The restarts set aside stay candidates of the requirements'
+            search. Measured: [5, 15] takes 2.3–3.4× fewer evaluations and finds the
+            same φ* on the paper's problem, a lower one on the product's, but a
+            worse one (+8 %) on ``make demo``'s, where the restart that wins looks
+            worst early on (BUILD_NOTES, "Successive halving").
         starts: placements the search starts from besides the random restarts,
             each [x m, y m, yaw rad] inside the bounds (a take's own θ*, say,
             for one placement of several takes); each is finished on every frame.
@@ -153,7 +158,7 @@ class Scenario:
     max_iterations: int = 100
     keyframes: int | None = 40
     refine: int = 2
-    prune_at: list[int] = field(default_factory=lambda: [5, 15])
+    prune_at: list[int] = field(default_factory=list)
     starts: list[list[float]] = field(default_factory=list)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     requirements: RequirementsConfig = field(default_factory=RequirementsConfig)

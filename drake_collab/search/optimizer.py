@@ -406,8 +406,8 @@ def _search(
         # goes up).
         staged = starts[: len(starts) - len(given)] if coarse is not None else starts
         if coarse is not None:
-            # The search stage by successive halving: restarts far behind after a few
-            # iterations are set aside (their end points stay candidates).
+            # The search stage (by successive halving with ``prune_at``: restarts far
+            # behind after a few iterations set aside, their end points still candidates).
             runs = pruned_restarts(search, staged, bounds, scenario.descent, max_iterations,
                                    workers, callback, bar, prune_at=scenario.prune_at,
                                    keep=scenario.refine)  # fmt: skip

@@ -224,8 +224,8 @@ def pruned_restarts(
     A restart set aside keeps its partial descent (its end point stays a candidate);
     one that stopped by itself (converged) is not continued but still ranks. Every
     continuation starts its descent afresh from where the last one ended (no BFGS
-    memory carried over). Measured on the paper's problem (200 frames, 8 restarts):
-    234 evaluations instead of 804, φ* 1.70889 against 1.70899 (BUILD_NOTES).
+    memory carried over). With no marks below ``max_iterations`` this is one
+    :func:`run_restarts`.
     """
     marks = [m for m in prune_at if 0 < m < max_iterations] + [max_iterations]
     runs: list[RestartRun | None] = [None] * len(starts)
