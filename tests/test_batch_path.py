@@ -158,6 +158,3 @@ def test_bad_repair_settings_are_refused(chain):
         solve_path_batch(chain, positions, max_jump=0.0)
     with pytest.raises(InvalidInputError, match="max_jump must be > 0 and max_sweeps >= 0"):
         solve_path_batch(chain, positions, max_sweeps=-1)
-    # Frames stopped at tolerance are no stationary points to differentiate.
-    with pytest.raises(InvalidInputError, match="sensitivities need converged frames"):
-        solve_path_batch(chain, positions, stop_at_tolerance=True, sensitivities=True)

@@ -34,7 +34,6 @@ def solve_path_batch(
     max_step: float | None = 0.3,
     restarts: int = 0,
     hessian: str = "hybrid",
-    stop_at_tolerance: bool = False,
 ) -> BatchIkResult:
     """Soft IK of a path that stays on one branch of the arm's IK, as a robot would.
 
@@ -55,9 +54,6 @@ def solve_path_batch(
         config: soft-IK weights and tolerances (see :func:`solve_batch`).
         max_jump: largest joint change between consecutive frames left alone [rad or m].
         max_sweeps: re-solves at most.
-        stop_at_tolerance: every frame stops once within the config's tolerances
-            (a start for :func:`~drake_collab.batch.solve_smooth_path`, which
-            converges the frames together; no sensitivities then).
         sensitivities: also compute dq/d(target) (see :func:`ik_sensitivities`).
         max_iterations, tolerance, damping, max_step, restarts, hessian: the
             solver's settings for every solve (see :func:`solve_batch`;
@@ -67,8 +63,6 @@ def solve_path_batch(
     positions, quats = check_path(positions, quaternions)
     if not max_jump > 0 or int(max_sweeps) < 0:
         raise InvalidInputError("max_jump must be > 0 and max_sweeps >= 0")
-    if stop_at_tolerance and sensitivities:
-        raise InvalidInputError("sensitivities need converged frames: not with stop_at_tolerance")
     seed = chain.rest_posture if q_start is None else np.asarray(q_start, dtype=float)
     options: dict[str, Any] = dict(
         max_iterations=max_iterations,
@@ -77,7 +71,6 @@ def solve_path_batch(
         max_step=max_step,
         restarts=restarts,
         hessian=hessian,
-        stop_at_tolerance=stop_at_tolerance,
     )
 
     def solve(first: int, q0: np.ndarray, last: int | None = None) -> BatchIkResult:

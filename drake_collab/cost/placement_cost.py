@@ -549,7 +549,7 @@ class PlacementCost:
             answer = solve_trajectory_batch(
                 self.chain, positions, quats, q0=q_init, config=self.ik_config,
                 neighbour_sweeps=0, sensitivities=sensitivities and not smooth,
-                stop_at_tolerance=smooth, **self.batch_config.solver_options(),
+                **self.batch_config.solver_options(),
             )  # fmt: skip
         else:
             # Along the path (the first frame from q_init or the rest posture, then
@@ -561,14 +561,11 @@ class PlacementCost:
                 options["max_jump"] = min(options["max_jump"], batch.step_bound)
             answer = solve_path_batch(
                 self.chain, positions, quats, q_start=q_init, config=self.ik_config,
-                sensitivities=sensitivities and not smooth, stop_at_tolerance=smooth,
-                **options,
+                sensitivities=sensitivities and not smooth, **options,
             )  # fmt: skip
         if not smooth:
             return answer
-        # Then the frames together, on that branch, their self-motion along the path
-        # (the path solve only had to find the branch: its frames stopped once within
-        # tolerance, and this solve converges them).
+        # Then the frames together, on that branch, their self-motion along the path.
         options = self.batch_config.solver_options()
         return solve_smooth_path(
             self.chain, positions, quats, q0=answer.q, smoothness=batch.smoothness,

@@ -341,18 +341,7 @@ class Trajectory:
         p = self.positions @ R.T + t + np.array([0.0, 0.0, float(z_offset)])
         q = None
         if self.quaternions is not None:
-            # q' = q_R ⊗ q, row by row (what scipy's Rotation product computes, 10× faster
-            # for the one rotation of a placement: the search moves the demo at every step).
-            a, b, c, d = Rotation.from_matrix(R).as_quat(scalar_first=True)
-            w, x, y, z = self.quaternions.T
-            q = np.column_stack(
-                [
-                    a * w - b * x - c * y - d * z,
-                    a * x + b * w + c * z - d * y,
-                    a * y - b * z + c * w + d * x,
-                    a * z + b * y - c * x + d * w,
-                ]
-            )
+            q = (Rotation.from_matrix(R) * self.rotations()).as_quat(scalar_first=True)
         return Trajectory(self.times, p, q)
 
     def shifted(self, dt: float) -> Trajectory:
