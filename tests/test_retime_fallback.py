@@ -244,9 +244,8 @@ def test_the_real_kth_take_is_retimed_inside_the_limits_at_default_settings(kth_
 def test_the_real_kth_take_at_its_recorded_rate_is_timed_or_its_jump_named(kth_placed, iiwa):
     """The placement found at 10 Hz, the IK and the retiming at the take's own 120 Hz.
 
-    At that placement the 120 Hz IK answers can flip a branch (measured at the warm
-    search stage's placement: iiwa_joint_7 by 3.2 rad between two frames,
-    iiwa_joint_1 at 326 rad/s at s = 4.21 s; at the cold one's, 2.9 rad): the old
+    At that placement the 120 Hz IK answers flip a branch (measured: iiwa_joint_7 by
+    3.2 rad between two frames, iiwa_joint_1 at 326 rad/s at s = 4.21 s): the old
     code said "Toppra found no timing" (an InvalidInputError); no timing within
     MAX_SLOWDOWN exists (220×), and the RetimingError names the joint and the time.
     A path without such a jump must be timed inside the limits.
@@ -261,13 +260,8 @@ def test_the_real_kth_take_at_its_recorded_rate_is_timed_or_its_jump_named(kth_p
         atol=1e-6,
     )  # fmt: skip
     part = placed.robot
-    # Every frame from the first one's answer, no branch repair: at some placements the
-    # repair keeps the 120 Hz path continuous by giving up frames (the known limitation
-    # test_batch_path.py's xfail pins), and this test is about the retiming of a path
-    # that reaches them all (measured at the cold search's placement: 43 of 336 frames
-    # given up with the repair, none without it, and a 2.9 rad jump).
     ik = solve_path_batch(KinematicChain.from_robot(iiwa), part.positions, part.quaternions,
-                          config=placement_ik_config(), max_sweeps=0)  # fmt: skip
+                          config=placement_ik_config())  # fmt: skip
     assert ik.success.all()
     steps = np.abs(np.diff(ik.q, axis=0))
     k, j = np.unravel_index(int(np.argmax(steps)), steps.shape)

@@ -123,13 +123,16 @@ def descend(
 
     ``theta0`` = (x [m], y [m], yaw [rad]) is the start, projected into ``bounds``.
     ``evaluator.breakdown(θ)`` gives (CostBreakdown, gradient or None),
+    ``evaluator.accept(breakdown)`` is told each accepted iterate (None first),
     ``evaluator.gradient(θ, known, steps)`` the gradient (central differences
     where none is known), ``evaluator.points_xy`` the points of the metric.
     ``on_iteration(iteration, θ, cost)`` returning False stops the descent
     (raises :class:`Stopped`). Returns (RestartHistory, final CostBreakdown).
     """
     theta = bounds.project(theta0)
+    evaluator.accept(None)
     current, current_grad = evaluator.breakdown(theta)
+    evaluator.accept(current)
     thetas, costs = [theta.copy()], [current.total]
     step = config.initial_step
     reason = "max_iterations"
@@ -181,6 +184,7 @@ def descend(
         trial_theta, trial, trial_grad, delta = accepted
         decrease = current.total - trial.total
         theta, current, current_grad = trial_theta, trial, trial_grad
+        evaluator.accept(current)
         thetas.append(theta.copy())
         costs.append(current.total)
         # Try twice the accepted step next time: the step adapts both ways.

@@ -13,8 +13,8 @@ from drake_collab.search.evaluator import AnyCost, for_each_take
 def keyframe_cost(cost: AnyCost, keyframes: int | None) -> AnyCost | None:
     """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
 
-    With N ≤ keyframes every frame is kept (the refinement then only confirms
-    the search stage's end points). None: no search stage.
+    With N ≤ keyframes every frame is kept (the search stage then differs from
+    the refinement only by its warm starts). None: no search stage.
     The human term depends only on the first frame, which is always kept.
     A summed cost: each take on its own keyframes.
     """

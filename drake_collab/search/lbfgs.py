@@ -86,6 +86,7 @@ def descend_lbfgsb(
     coords = CentroidCoordinates(evaluator.points_xy)
     theta0 = bounds.project(theta0)
     if max_iterations < 1:
+        evaluator.accept(None)
         start, _ = evaluator.breakdown(theta0)
         return RestartHistory(theta0[None].copy(), np.array([start.total]), "max_iterations"), start
     u0 = coords.to_u(theta0)
@@ -119,8 +120,10 @@ def descend_lbfgsb(
             raise _NonFinite(breakdown)
         return breakdown.total, grad_u
 
+    evaluator.accept(None)
     fun(u0)
     current = cache[u0.tobytes()][0]
+    evaluator.accept(current)
     thetas, costs = [theta0.copy()], [current.total]
     state = {"iteration": 0, "u": u0.copy(), "current": current}
 
@@ -128,6 +131,7 @@ def descend_lbfgsb(
         u = np.array(getattr(intermediate_result, "x"), dtype=np.float64)  # noqa: B009
         value, _ = fun(u)
         breakdown = cache[u.tobytes()][0]
+        evaluator.accept(breakdown)
         theta = theta_of(u)
         thetas.append(theta.copy())
         costs.append(value)

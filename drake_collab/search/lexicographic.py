@@ -145,7 +145,8 @@ class _Gated(CostEvaluator):
     """φ of a phase, refused (+∞) wherever a held level falls short of its bound."""
 
     def __init__(self, cost: AnyCost, config: RequirementsConfig, bounds: tuple[float, ...]):
-        # Cold, as every evaluation: φ and the held measures depend on θ alone.
+        # Cold, as the refinement: φ and the held measures depend on θ alone (warm
+        # starts measured no faster here: 22.5 s against 22.2 s, 31 frames).
         super().__init__(cost, "default")
         self.config = config
         self.bounds = bounds

@@ -7,6 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from drake_collab.cost.breakdown import CostBreakdown, check_finite
+from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.cost.summed import SummedCost
 from drake_collab.geometry.placement import PlacementBounds
 from drake_collab.results.history import RestartHistory
@@ -26,16 +27,19 @@ class CostEvaluator:
       its answer, as a robot following the path would), and the exact
       gradient by implicit differentiation of the IK answers (no extra
       solves) instead of six more evaluations for central differences.
-
-    Every evaluation starts cold, so φ depends on θ alone. (The keyframe stage
-    once started each frame from its answer at the last accepted θ: as many
-    evaluations, but it led the restarts into worse basins, φ* 1.709 against
-    −6.295 cold on the paper's problem; BUILD_NOTES, "Cold search stage".)
+    * ``warm=True`` (the default method's keyframe stage): every evaluation
+      starts each frame from its answer at the last accepted θ. About 3× fewer
+      solver iterations, but φ then depends on the path the descent took
+      (frames can drift onto another branch of the redundant arm's IK while
+      the demonstration is partly out of reach), so it only finds the basin:
+      the refinement on all frames starts cold.
     """
 
-    def __init__(self, cost: AnyCost, method: str):
+    def __init__(self, cost: AnyCost, method: str, *, warm: bool = False):
         self.cost = cost
         self.method = method
+        # A summed cost has no one IK answer to start from: it starts cold.
+        self.warm = warm and method != "paper" and isinstance(cost, PlacementCost)
         takes = take_costs(cost)
         # The paper's IK starts every frame from the rest posture.
         rest = [np.tile(cost.robot.rest_posture, (c.num_frames, 1)) for c in takes]
@@ -46,6 +50,7 @@ class CostEvaluator:
         else:
             one = cost
             self._from_rest = lambda theta: one.evaluate(theta, q_init=rest[0], backend="drake")
+        self.q_accepted: np.ndarray | None = None
         # The descent's metric: how far every point of every take moves.
         self.points_xy = np.vstack(
             [
@@ -64,9 +69,14 @@ class CostEvaluator:
         elif isinstance(self.cost, SummedCost):
             breakdown, gradient = self.cost.evaluate_with_gradient(theta)
         else:
-            breakdown, gradient = self.cost.evaluate_with_gradient(theta)
+            breakdown, gradient = self.cost.evaluate_with_gradient(theta, q_init=self.q_accepted)
         check_finite(breakdown, np.asarray(theta, dtype=float))
         return breakdown, gradient
+
+    def accept(self, breakdown: CostBreakdown | None) -> None:
+        """The descent moved to the θ of ``breakdown`` (None: a new restart)."""
+        if self.warm:
+            self.q_accepted = None if breakdown is None or breakdown.ik is None else breakdown.ik.q
 
     def direction(self, config: DescentConfig) -> str:
         """The descent's directions; ``"auto"``: steepest for the paper, BFGS otherwise."""

@@ -400,7 +400,7 @@ def _search(
     # parallelism that pays.
     limits = threadpool_limits(limits=1)
     try:
-        search = CostEvaluator(coarse or cost, method)
+        search = CostEvaluator(coarse or cost, method, warm=coarse is not None)
         # A start the caller gave skips the keyframe stage: it descends on every
         # frame from where it is, so θ* is never worse than it (descent never
         # goes up).
