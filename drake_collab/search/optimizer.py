@@ -405,15 +405,13 @@ def _search(
         # frame from where it is, so θ* is never worse than it (descent never
         # goes up).
         staged = starts[: len(starts) - len(given)] if coarse is not None else starts
-        if coarse is not None:
-            # The search stage (by successive halving with ``prune_at``: restarts far
-            # behind after a few iterations set aside, their end points still candidates).
-            runs = pruned_restarts(search, staged, bounds, scenario.descent, max_iterations,
-                                   workers, callback, bar, prune_at=scenario.prune_at,
-                                   keep=scenario.refine)  # fmt: skip
-        else:
-            runs = run_restarts(search, staged, bounds, scenario.descent, max_iterations,
-                                workers, callback, bar)  # fmt: skip
+        # The search stage, by successive halving where ``prune_at`` asks for it (restarts
+        # far behind after a few iterations set aside, their end points still candidates);
+        # the paper's algorithm never prunes.
+        prune_at = scenario.prune_at if coarse is not None else []
+        runs = pruned_restarts(search, staged, bounds, scenario.descent, max_iterations,
+                               workers, callback, bar, prune_at=prune_at,
+                               keep=scenario.refine)  # fmt: skip
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
             # optimum of the full-resolution φ, whatever the keyframes said.
