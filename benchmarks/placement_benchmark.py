@@ -26,8 +26,11 @@ Columns (``--columns a b c k``, all by default):
 * (k) **the real take**: the whole KTH handover sample (801 frames at its
   recorded 120 Hz, the giver replaced by the robot, as ``kth_handover`` reads
   it), the table-left cell's workspace model, every requirement on as in (b),
-  run twice: with the tempo term (α_tempo = 1) and without it (α_tempo = 0), for
-  the tempo's price as a ratio of search times. Each prints its time in Drake
+  run three times: the take as read with the tempo term (α_tempo = 1; row
+  ``kth_raw``), then the take smoothed over 0.1 s (``CollaborativeDemo.smoothed``:
+  the recording's held frames and a 3-frame wrist glitch demand more than any arm's
+  joint speeds) with the tempo term (``kth``) and without it (``kth_no_tempo``),
+  for the tempo's price as a ratio of search times. Each prints its time in Drake
   IK solves' worth, the frames reached, its requirements and whether its
   retiming passes (``result.retime``). Skipped when the sample is absent.
 
@@ -108,6 +111,10 @@ from drake_collab.search.restarts import random_starts
 
 COLUMNS = ("a", "b", "c", "k")
 PRUNE_AT = [5, 15]  # column (a)'s opt-in row: Scenario.prune_at
+# Column (k)'s Savitzky–Golay window [s] (cubic, 13 samples at 120 Hz): the sample holds
+# 76 of its 801 frames (a dropped frame repeated) and turns the giver's wrist 9–18° away
+# and back over frames 303–305 (2050°/s), which no arm follows at the recorded speed.
+KTH_SMOOTHING = 0.1
 # The KTH sample beside the project (as the tests read it), or $DRAKE_COLLAB_KTH.
 KTH = Path(
     os.environ.get(
@@ -633,10 +640,13 @@ def column_k(folder: Path, robot: Robot, *, size: dict[str, Any], unit: float) -
     if not folder.is_dir():
         print(f"(k) skipped: no KTH sample at {folder}")
         return {}
-    take, model = kth_problem(folder)
-    print(f"(k) KTH take: {take.num_frames} frames, {take.duration:.2f} s")
-    figures: dict[str, Any] = {"kth_frames": take.num_frames}
-    for label, tempo in (("kth", 1.0), ("kth_no_tempo", 0.0)):
+    raw, model = kth_problem(folder)
+    smoothed = raw.smoothed(KTH_SMOOTHING)
+    print(f"(k) KTH take: {raw.num_frames} frames, {raw.duration:.2f} s; smoothed over "
+          f"{KTH_SMOOTHING} s for the rows 'kth' and 'kth_no_tempo'")  # fmt: skip
+    figures: dict[str, Any] = {"kth_frames": raw.num_frames, "kth_smoothing_s": KTH_SMOOTHING}
+    rows = (("kth_raw", raw, 1.0), ("kth", smoothed, 1.0), ("kth_no_tempo", smoothed, 0.0))
+    for label, take, tempo in rows:
         scenario = product_problem(**size)
         scenario = replace(scenario, weights=replace(scenario.weights, tempo=tempo))
         result, seconds = run(take, model, robot, scenario)
@@ -662,6 +672,7 @@ def column_k(folder: Path, robot: Robot, *, size: dict[str, Any], unit: float) -
             f"{label}_unmet": [record.name for record in records.unmet],
             f"{label}_retimed": retimed,
             f"{label}_slowdown": slowdown,
+            f"{label}_theta": result.theta.to_array().tolist(),
         }
     figures["tempo_price"] = figures["kth_search_s"] / figures["kth_no_tempo_search_s"]
     print(f"(k) search time with the tempo term / without: {figures['tempo_price']:.2f}x")

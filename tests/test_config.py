@@ -124,6 +124,12 @@ def test_pruning_loads_and_is_checked(tmp_path):
     assert load_scenario(path).prune_at == [3, 9]
     assert Scenario.from_yaml(Scenario(prune_at=[]).to_yaml()).prune_at == []
     assert Scenario().prune_at == []  # every restart descends unless asked
+    assert Scenario().stage_starts == "both"
+    assert Scenario.from_yaml(Scenario(stage_starts="cold").to_yaml()).stage_starts == "cold"
+    with pytest.raises(
+        ConfigError, match=r"stage_starts must be one of \('warm', 'cold', 'both'\), got 'hot'"
+    ):
+        Scenario(stage_starts="hot").validate()
     for bad in ([5, 5], [0], [15, 5], [2.5]):
         with pytest.raises(ConfigError, match="prune_at must be a list of increasing"):
             Scenario(prune_at=bad).validate()

@@ -462,3 +462,36 @@ def test_no_pruning_keeps_every_restart_descending(iiwa):
     result = optimize_placement(demo, model, robot=iiwa, restarts=3, prune_at=[],
                                 max_iterations=4, progress=False)  # fmt: skip
     assert not any("set aside" in h.stop_reason for h in result.history)
+
+
+def test_the_refinement_finishes_the_best_of_each_kind_of_start_in_turn():
+    from drake_collab.search.optimizer import most_promising, stage_warmth
+
+    assert stage_warmth("both", 5) == [True, False, True, False, True]
+    assert stage_warmth("warm", 2) == [True, True] and stage_warmth("cold", 2) == [False, False]
+    totals = [5.0, 1.0, 3.0, 0.5, 2.0, 4.0]
+    both = stage_warmth("both", 6)
+    # Cold's best (0.5, restart 3) is the lowest: it goes first, then warm's (2.0, restart 4).
+    assert most_promising(totals, both, 2) == [3, 4]
+    assert most_promising(totals, both, 3) == [3, 4, 1]
+    assert most_promising(totals, both, 9) == [3, 4, 1, 2, 5, 0]
+    # One kind: the lowest totals.
+    assert most_promising(totals, [False] * 6, 2) == [3, 1]
+
+
+def test_both_kinds_of_start_are_each_the_restart_they_would_be_alone(iiwa):
+    """Restarts are independent: under "both" restart 0 descends as under "warm" and
+    restart 1 as under "cold", and the two kinds do differ."""
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    runs = {
+        kind: optimize_placement(demo, model, robot=iiwa, restarts=2, max_iterations=3,
+                                 workers=1, stage_starts=kind, progress=False).history
+        for kind in ("warm", "cold", "both")
+    }  # fmt: skip
+
+    def stage(history):
+        return history.thetas[: history.coarse_iterates]
+
+    assert np.array_equal(stage(runs["both"][0]), stage(runs["warm"][0]))
+    assert np.array_equal(stage(runs["both"][1]), stage(runs["cold"][1]))
+    assert not np.array_equal(stage(runs["warm"][1]), stage(runs["cold"][1]))

@@ -6,6 +6,7 @@ folder's README gives for each file; they are read from the files, never copied.
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -290,7 +291,8 @@ def test_kth_sample_holds_two_upper_bodies_and_a_baton(realdata):
 
 
 def test_no_real_take_warns_of_defects_it_does_not_have(realdata):
-    """Speeds, copies and heights: every real demo loads without a PlausibilityWarning."""
+    """Speeds, turns, held frames, copies and heights: every real demo loads without a
+    PlausibilityWarning but for the two defects the KTH sample has (next test)."""
     from drake_collab.datasets import kth_handover
     from drake_collab.exceptions import PlausibilityWarning
     from drake_collab.workspace.plausibility import estimated_statures
@@ -304,11 +306,57 @@ def test_no_real_take_warns_of_defects_it_does_not_have(realdata):
             (QUALISYS, "L_HM2", "R_HM2"),
         ):
             assert load_demo(realdata / name, human=human, robot=robot).num_frames > 30
-        for role in ("giver", "taker"):
+    for role in ("giver", "taker"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PlausibilityWarning)
             demo = kth_handover(realdata / "kth_handover_sample", robot=role)
+        said = " ".join(str(w.message) for w in caught)
+        assert len(caught) == 2, said
+        assert "turns faster than" in said and "repeat the frame before exactly" in said
     # The heights the arms give: 1.61 m and 1.65 m for the KTH pair, 1.65 m for the skeleton.
     heights = {p: h for p, (h, _) in estimated_statures(demo.bodies).items()}
     assert heights == pytest.approx({"giver": 1.61, "taker": 1.65}, abs=0.01)
     take = read_motive_csv(realdata / GAGA)
     bones = estimated_statures({name: bone[:, :3] for name, bone in take.bones.items()})
     assert bones["763"][0] == pytest.approx(1.65, abs=0.01)
+
+
+def test_the_kth_sample_holds_dropped_frames_and_turns_the_wrist_in_a_glitch(realdata):
+    """Its two defects, named with their frames: 76 frames repeat the frame before in all
+    27 tracks at once, and the giver's wrist turns 9–18° away and back over frames
+    303–305 (2050°/s). ``despike=True`` interpolates the held frames (the steps after
+    them were twice as fast); the glitch is left to smoothing, which removes it."""
+    from drake_collab.datasets import kth_handover
+    from drake_collab.exceptions import PlausibilityWarning
+    from drake_collab.motion.defects import demo_tracks, held_frames
+
+    folder = realdata / "kth_handover_sample"
+    with pytest.warns(PlausibilityWarning) as caught:
+        raw = kth_handover(folder)
+    said = " ".join(str(w.message) for w in caught)
+    assert re.search(
+        r"the robot wrist \('giver/RHand'\) turns faster than 1146°/s \(20 rad/s\)"
+        r".* in frames 305–306 \(t = 2.542–2.55 s\) at 2050°/s",
+        said,
+    ), said
+    assert "76 of 801 frames (9.5 %) repeat the frame before exactly in every track " in said
+    held = held_frames(demo_tracks(raw)[0])
+    assert len(held) == 76 and held[0] == 8
+    for k in held:  # each repeats the frame before in every track
+        assert np.array_equal(raw.robot.positions[k], raw.robot.positions[k - 1])
+        baton = raw.bodies["baton"].positions
+        assert np.array_equal(baton[k], baton[k - 1])
+    with pytest.warns(PlausibilityWarning, match=r"despiked: 76 held frames .*: interpolated"):
+        repaired = kth_handover(folder, despike=True)
+    assert repaired.num_frames == 801
+    assert len(held_frames(demo_tracks(repaired)[0])) == 0
+    good = np.setdiff1d(np.arange(801), held)
+    assert np.array_equal(repaired.robot.positions[good], raw.robot.positions[good])
+    assert np.array_equal(repaired.bodies["taker/head"].positions[good],
+                          raw.bodies["taker/head"].positions[good])  # fmt: skip
+    # The steps after the held frames carried two frames' motion: the fastest was 2.48 m/s.
+    assert raw.robot.step_speeds().max() == pytest.approx(2.48, abs=0.01)
+    assert repaired.robot.step_speeds().max() < 0.7 * raw.robot.step_speeds().max()
+    # The glitch is one fast turn, which smoothing over 0.1 s takes out.
+    assert np.rad2deg(repaired.robot.step_turn_rates().max()) == pytest.approx(2050, abs=1)
+    assert np.rad2deg(raw.smoothed(0.1).robot.step_turn_rates().max()) < 600.0

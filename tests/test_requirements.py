@@ -109,6 +109,32 @@ def test_every_requirement_is_measured_in_its_units_with_its_worst_frames():
     assert "NOT met at 2 frames (3, 1)" in clearance.describe()
 
 
+def test_an_unmet_timing_says_what_the_demonstration_asked_where_the_arm_cannot_follow():
+    speed = np.full((4, 2), 0.5)
+    speed[1, 1] = 6.0  # segment 1 needs 6× its duration: (3 + 6) / 4 = 2.25×
+    turn = np.deg2rad([30.0, 2050.0, 40.0, 60.0])  # [rad/s]
+    timing = measure_requirements(
+        _measurements(speed_ratio=speed, wrist_speed=np.array([0.1, 0.9, 0.2, 0.1]),
+                      wrist_turn=turn)
+    )["timing"]  # fmt: skip
+    assert not timing.met and timing.frames == (1,)
+    assert timing.worst == (
+        "b at 600 % of its speed limit (frames 1–2, where the demonstration moves at "
+        "0.9 m/s and turns at 2050°/s)"
+    )
+    # The recording's fastest turn elsewhere is named too; met, nothing is added.
+    turn[3] = np.deg2rad(3000.0)
+    elsewhere = measure_requirements(
+        _measurements(speed_ratio=speed, wrist_speed=None, wrist_turn=turn)
+    )["timing"]
+    assert elsewhere.worst.endswith(
+        "(frames 1–2, where the demonstration turns at 2050°/s; its fastest turn is 3000°/s "
+        "(frames 3–4))"
+    )
+    met = measure_requirements(_measurements(wrist_speed=np.ones(4), wrist_turn=turn))["timing"]
+    assert met.met and "demonstration" not in met.worst
+
+
 def test_what_cannot_be_measured_counts_as_met_and_says_so():
     records = measure_requirements(_measurements(cell=None, partner=None, comfort=float("nan")))
     assert records.feasible

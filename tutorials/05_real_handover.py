@@ -52,8 +52,12 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     # The robot part is the giver's right hand (the taker's is the human part);
-    # optimize_roles also tries the robot as the taker.
-    take = kth_handover(args.data, robot="giver")
+    # optimize_roles also tries the robot as the taker. The sample holds 76 dropped
+    # frames its export filled by repeating the last one, and a three-frame glitch
+    # that turns the giver's wrist at 2050°/s: the reader names both. despike=True
+    # interpolates the held frames; smoothing over 0.1 s takes out the glitch, which
+    # no arm could follow at the recorded speed.
+    take = kth_handover(args.data, robot="giver", despike=True)
     demo = take.active_segment().smoothed(0.1).resample(6.0 if args.quick else 30.0)
     print(f"KTH handover: {take.duration:.2f} s recorded, active part "
           f"{demo.times[0]:.2f}-{demo.times[-1]:.2f} s, {demo.num_frames} frames")  # fmt: skip

@@ -16,6 +16,13 @@
   within half the jump) up to :data:`MAX_PLATEAU` later: the frames between are
   the glitch. Any other single fast step inside the take is a jump between two
   good stretches: no frame lies across it, so it is reported and left.
+* Held frames: a frame that repeats the one before it exactly, in every coordinate
+  of every track at once, inside a take that moves (runs of at most
+  :data:`MAX_HELD` such frames). Tracking noise (10 µm and more) never repeats a
+  body's pose to the last digit, let alone every body's: the system dropped the
+  frame and the export filled it by holding the last one. The step after it then
+  carries two frames' motion at twice the speed (the KTH sample holds 76 of its
+  801 frames). :func:`held_frames` finds them; they are interpolated like a spike.
 
 Units: s, m, m/s; frames are 0-based sample indices of the track.
 """
@@ -32,6 +39,7 @@ from drake_collab.motion.trajectory import Trajectory
 
 __all__ = [
     "COPY_TOLERANCE",
+    "MAX_HELD",
     "MAX_PLATEAU",
     "MERGE_STEPS",
     "MIN_MOTION",
@@ -40,6 +48,7 @@ __all__ = [
     "Spike",
     "copied_tracks",
     "demo_tracks",
+    "held_frames",
     "repaired",
     "speed_spikes",
 ]
@@ -55,6 +64,9 @@ SPIKE_FLOOR = 0.005
 MERGE_STEPS = 3
 # A fast step that undoes the run before it (within this time [s]) ends that run.
 MAX_PLATEAU = 2.0
+# Longer runs of exact repeats than this [frames] are a body at rest (or a frozen
+# export), not dropped frames.
+MAX_HELD = 3
 
 
 @dataclass(frozen=True)
@@ -148,6 +160,43 @@ def speed_spikes(
         else:
             spikes.append(Spike(i + 1, i + 1, "jump", peak))
     return spikes
+
+
+def held_frames(tracks: Mapping[str, Trajectory]) -> np.ndarray:
+    """(k,) the frames (0-based, ascending) that repeat the frame before exactly in every
+    one of ``tracks`` (all of one length), in runs of at most :data:`MAX_HELD` frames
+    with motion on both sides (see the module). Tracks that never move are left out of
+    the comparison; with no moving track there are none."""
+    moving = [t for t in tracks.values() if _moves(t)]
+    if not moving:
+        return np.zeros(0, dtype=int)
+    n = moving[0].num_frames
+    if any(t.num_frames != n for t in moving):
+        raise InvalidInputError(
+            "held frames are found across tracks of one length, got "
+            + ", ".join(sorted({str(t.num_frames) for t in moving}))
+            + " frames"
+        )
+    repeat = np.ones(max(n - 1, 0), dtype=bool)  # step k: frame k + 1 repeats frame k
+    for track in moving:
+        repeat &= np.all(np.diff(track.positions, axis=0) == 0.0, axis=1)
+        if track.quaternions is not None:
+            repeat &= np.all(np.diff(track.quaternions, axis=0) == 0.0, axis=1)
+    held: list[int] = []
+    k = 0
+    while k < len(repeat):
+        if not repeat[k]:
+            k += 1
+            continue
+        end = k
+        while end + 1 < len(repeat) and repeat[end + 1]:
+            end += 1
+        # Steps k..end repeat: frames k + 1 .. end + 1 are copies of frame k. A run at
+        # either end of the take has no motion on that side: the body was at rest.
+        if end - k + 1 <= MAX_HELD and k > 0 and end + 1 < len(repeat):
+            held.extend(range(k + 1, end + 2))
+        k = end + 1
+    return np.asarray(held, dtype=int)
 
 
 def _moves(traj: Trajectory) -> bool:

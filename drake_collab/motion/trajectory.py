@@ -155,6 +155,21 @@ class Trajectory:
             raise InvalidInputError("this trajectory is position-only; it has no rotations")
         return Rotation.from_quat(self.quaternions, scalar_first=True)
 
+    def step_speeds(self) -> np.ndarray:
+        """(N − 1,) the speed [m/s] of every step between consecutive samples."""
+        return np.linalg.norm(np.diff(self.positions, axis=0), axis=1) / np.diff(self.times)
+
+    def step_turn_rates(self) -> np.ndarray | None:
+        """(N − 1,) the rate [rad/s] the body turns at over every step between consecutive
+        samples (the angle between the two orientations over the time step); None when
+        position-only."""
+        if self.quaternions is None:
+            return None
+        if self.num_frames < 2:
+            return np.zeros(0)
+        rotations = self.rotations()
+        return (rotations[1:] * rotations[:-1].inv()).magnitude() / np.diff(self.times)
+
     def __reduce__(
         self,
     ) -> tuple[type[Trajectory], tuple[np.ndarray, np.ndarray, np.ndarray | None]]:

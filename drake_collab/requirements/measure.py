@@ -48,6 +48,11 @@ class Measurements:
         joint_step: (N − 1, n) |q_{n+1,j} − q_nj| [rad] (None: not given, nothing recorded
             beyond "not required").
         max_joint_step: the largest step allowed [rad]; None: not required.
+        wrist_speed, wrist_turn: (N − 1,) how fast the demonstrated robot part (the
+            wrist, the tool) moves [m/s] and turns [rad/s] between frames n and n + 1
+            (a rigid placement changes neither; None: not given, ``wrist_turn`` None
+            also for position-only data): where the arm cannot follow, the record
+            says what the recording asked there.
     """
 
     reached: np.ndarray
@@ -71,6 +76,8 @@ class Measurements:
     has_partner: bool = True
     joint_step: np.ndarray | None = None
     max_joint_step: float | None = None
+    wrist_speed: np.ndarray | None = None
+    wrist_turn: np.ndarray | None = None
 
 
 def segment_speed_ratio(
@@ -209,13 +216,39 @@ def _timing(m: Measurements, times: np.ndarray) -> Requirement:
     met = needed <= m.max_slowdown * (1 + TOLERANCE["x"])
     # Where it is not met: the segments the arm cannot follow at the recorded speed.
     frames = () if met else _worst_first(per_segment, per_segment > 1.0, larger_is_worse=True)
+    where = f"frames {segment}–{segment + 1}"
+    if not met:
+        where += _demonstrated(m, int(segment))
     return Requirement(
         name="timing", required=m.max_slowdown, achieved=needed, unit="x", met=met,
         frames=frames, shortfall=0.0 if met else needed - m.max_slowdown,
         excess=0.0 if met else needed - m.max_slowdown,
         worst=f"{m.joint_names[joint]} at {100 * ratio[segment, joint]:.0f} % of its speed "
-        f"limit (frames {segment}–{segment + 1})",
+        f"limit ({where})",
     )  # fmt: skip
+
+
+def _demonstrated(m: Measurements, segment: int) -> str:
+    """What the demonstration asked over one segment (", where the demonstration moves
+    at … m/s and turns at …°/s"), and the recording's fastest turn when that is
+    elsewhere (a tracking glitch, a dropped frame held: what no placement can make
+    slower; smoothing the take can)."""
+    parts = []
+    if m.wrist_speed is not None and len(m.wrist_speed) > segment:
+        parts.append(f"moves at {m.wrist_speed[segment]:.2g} m/s")
+    if m.wrist_turn is not None and len(m.wrist_turn) > segment:
+        parts.append(f"turns at {np.rad2deg(m.wrist_turn[segment]):.0f}°/s")
+    if not parts:
+        return ""
+    text = ", where the demonstration " + " and ".join(parts)
+    if m.wrist_turn is not None and len(m.wrist_turn):
+        fastest = int(np.argmax(m.wrist_turn))
+        if fastest != segment:
+            text += (
+                f"; its fastest turn is {np.rad2deg(m.wrist_turn[fastest]):.0f}°/s "
+                f"(frames {fastest}–{fastest + 1})"
+            )
+    return text
 
 
 def measure_requirements(m: Measurements) -> Requirements:

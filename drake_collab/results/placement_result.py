@@ -166,6 +166,8 @@ class PlacementResult:
             has_partner=self.placed_demo.has_partner,
             joint_step=np.abs(np.diff(self.q, axis=0)),
             max_joint_step=config.max_joint_step,
+            wrist_speed=self.placed_demo.robot.step_speeds(),
+            wrist_turn=self.placed_demo.robot.step_turn_rates(),
         )
 
     @property

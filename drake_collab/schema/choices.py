@@ -16,6 +16,7 @@ __all__ = [
     "IK_SOLVERS",
     "METHODS",
     "ROLES",
+    "STAGE_STARTS",
     "Backend",
     "Direction",
     "HumanTermKind",
@@ -23,6 +24,7 @@ __all__ = [
     "IkSolver",
     "Method",
     "Role",
+    "StageStarts",
 ]
 
 MethodLiteral = Literal["default", "paper"]
@@ -32,6 +34,7 @@ IkModeLiteral = Literal["constrained", "soft"]
 IkSolverLiteral = Literal["auto", "snopt", "ipopt"]
 DirectionLiteral = Literal["auto", "steepest", "bfgs", "lbfgsb"]
 RoleLiteral = Literal["recorded", "swapped"]
+StageStartsLiteral = Literal["warm", "cold", "both"]
 
 METHODS: tuple[str, ...] = get_args(MethodLiteral)
 BACKENDS: tuple[str, ...] = get_args(BackendLiteral)
@@ -40,6 +43,7 @@ IK_MODES: tuple[str, ...] = get_args(IkModeLiteral)
 IK_SOLVERS: tuple[str, ...] = get_args(IkSolverLiteral)
 DIRECTIONS: tuple[str, ...] = get_args(DirectionLiteral)
 ROLES: tuple[str, ...] = get_args(RoleLiteral)
+STAGE_STARTS: tuple[str, ...] = get_args(StageStartsLiteral)
 
 if TYPE_CHECKING:
     Method = MethodLiteral
@@ -49,5 +53,6 @@ if TYPE_CHECKING:
     IkSolver = IkSolverLiteral
     Direction = DirectionLiteral
     Role = RoleLiteral
+    StageStarts = StageStartsLiteral
 else:  # what Drake's YAML reader sees in the dataclasses' annotations
-    Method = Backend = HumanTermKind = IkMode = IkSolver = Direction = Role = str
+    Method = Backend = HumanTermKind = IkMode = IkSolver = Direction = Role = StageStarts = str

@@ -19,6 +19,7 @@ takes it (``scenario=``), every saved result carries it, and
     seed: 0
     workers: null        # null: one process per core
     keyframes: 40        # null: search on every frame, cold
+    stage_starts: both   # the keyframe stage's IK: warm, cold, or both (every other restart)
     prune_at: [5, 15]    # set the worse half of the restarts aside after 5, then 15 iterations
                          # (default []: every restart descends to its end)
     starts: [[0.4, -0.2, 0.8]]   # also start here, [x m, y m, yaw rad] (default: none)
@@ -48,7 +49,7 @@ from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.geometry.transforms import rigid_transform
 from drake_collab.schema.batch_ik import BatchIkConfig
 from drake_collab.schema.cell import Cell
-from drake_collab.schema.choices import METHODS, Method
+from drake_collab.schema.choices import METHODS, STAGE_STARTS, Method, StageStarts
 from drake_collab.schema.clearance import ClearanceConfig
 from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.robot_source import RobotSource
@@ -115,6 +116,16 @@ class Scenario:
         workers: processes the restarts are shared among; None: one per core.
         max_iterations: descent iterations per restart at most (≥ 0).
         keyframes: frames of the search stage (≥ 2); None: no search stage.
+        stage_starts: where the search stage's IK starts each frame at every
+            evaluation: ``"warm"``, from its answer at the restart's last accepted θ
+            (fewer solver iterations, but φ then depends on the path the descent
+            took, and frames can stay on a worse branch of the arm's IK);
+            ``"cold"``, from the rest posture along the path, as everywhere else (φ
+            depends on θ alone); ``"both"`` (the default): every other restart warm,
+            from the first, and the refinement finishes the best of each in turn.
+            Measured on the paper's problem: warm φ* 1.709, cold −6.295 (BUILD_NOTES,
+            "Cold search stage"); cold alone missed the comfort requirement once on
+            the real KTH take where warm met it.
         refine: restarts finished on every frame after the search stage (≥ 1).
         prune_at: iterations of the search stage after which the worse half of the
             restarts still descending is set aside (successive halving; never below
@@ -157,6 +168,7 @@ class Scenario:
     workers: int | None = None
     max_iterations: int = 100
     keyframes: int | None = 40
+    stage_starts: StageStarts = "both"
     refine: int = 2
     prune_at: list[int] = field(default_factory=list)
     starts: list[list[float]] = field(default_factory=list)
@@ -195,6 +207,10 @@ class Scenario:
             raise ConfigError("ik.mode must be 'soft': the placement cost uses soft IK")
         if self.method not in METHODS:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.stage_starts not in STAGE_STARTS:
+            raise ConfigError(
+                f"stage_starts must be one of {STAGE_STARTS}, got {shown(self.stage_starts)}"
+            )
         counts = {
             "restarts": (self.restarts, 1),
             "seed": (self.seed, 0),

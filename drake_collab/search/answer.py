@@ -38,16 +38,19 @@ def final_evaluation(cost: PlacementCost, theta: Placement | npt.ArrayLike) -> C
 
     The batched solver follows the path on one branch of the redundant arm's
     IK (the first frame from the rest posture); Drake's ``InverseKinematics``
-    then re-solves every frame from that answer. The joint path is continuous,
-    the numbers are Drake's, and they depend on θ alone, not on the method
-    or the search that found θ. With a smooth path (``batch.smoothness``,
-    ``batch.step_bound``) each frame's rest posture is its smoothed answer, so
-    Drake keeps the smoothed self-motion.
+    then re-solves every frame from that answer, with that answer as the frame's
+    rest posture (the soft objective's small posture cost), so that Drake keeps
+    the path's self-motion (the smoothed one with ``batch.smoothness`` or
+    ``batch.step_bound``). The joint path is continuous, the numbers are Drake's,
+    and they depend on θ alone, not on the method or the search that found θ.
     """
     path = cost.evaluate(theta, backend="batch").ik
     assert path is not None
-    rest = path.q if cost.batch_config.smooth else None
-    return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=rest)
+    # Each frame's rest posture is the path's own answer: Drake's polish then stays on
+    # the path's branch and self-motion. (Towards the robot's rest posture, SNOPT took
+    # three frames of the 120 Hz KTH take onto another branch and back: a 36° jump of
+    # iiwa_joint_1 in 8 ms that the batched path did not have.)
+    return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=path.q)
 
 
 @dataclass

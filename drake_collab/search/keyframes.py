@@ -14,7 +14,7 @@ def keyframe_cost(cost: AnyCost, keyframes: int | None) -> AnyCost | None:
     """φ on ``keyframes`` evenly spread frames, its frame sums scaled to all N frames.
 
     With N ≤ keyframes every frame is kept (the search stage then differs from
-    the refinement only by its warm starts). None: no search stage.
+    the refinement only by its warm starts, where ``Scenario.stage_starts`` asks for them).
     The human term depends only on the first frame, which is always kept.
     A summed cost: each take on its own keyframes.
     """

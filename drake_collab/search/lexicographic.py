@@ -102,6 +102,8 @@ def take_measurements(
         has_partner=cost.has_partner,
         joint_step=np.abs(np.diff(q, axis=0)),
         max_joint_step=config.max_joint_step,
+        wrist_speed=cost.demo.robot.step_speeds(),
+        wrist_turn=cost.demo.robot.step_turn_rates(),
     )
 
 

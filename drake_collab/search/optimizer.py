@@ -34,6 +34,7 @@ from drake_collab.exceptions import (
 from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.motion.trajectory import Trajectory
+from drake_collab.requirements import level_of
 from drake_collab.results.multi_take import MultiTakeResult
 from drake_collab.results.placement_result import PlacementResult, warn_requirements
 from drake_collab.schema.cell import Cell
@@ -51,6 +52,7 @@ from drake_collab.search.evaluator import AnyCost, for_each_take, take_costs
 from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.lexicographic import ConstrainedSearch
 from drake_collab.search.methods import CostEvaluator
+from drake_collab.search.referee import retimed_slowdowns, tightened, timing_undershoot
 from drake_collab.search.restarts import (
     pruned_restarts,
     random_starts,
@@ -357,6 +359,30 @@ def optimize_placement(
     )
 
 
+def stage_warmth(stage_starts: str, restarts: int) -> list[bool]:
+    """Which restarts' search stage starts its IK warm (``Scenario.stage_starts``):
+    all, none, or every other from the first ("both")."""
+    if stage_starts == "both":
+        return [k % 2 == 0 for k in range(restarts)]
+    return [stage_starts == "warm"] * restarts
+
+
+def most_promising(totals: list[float], warm: list[bool], count: int) -> list[int]:
+    """The ``count`` restarts to finish on every frame: the lowest search-stage φ
+    (``totals``) of each kind of start (warm, cold) in turn, the kind with the lowest
+    first. A warm φ depends on the descent's path and a cold one on θ alone, so
+    neither kind ranks the other's basins: each keeps its best."""
+    kinds = [sorted((i for i in range(len(totals)) if warm[i] == flag), key=lambda i: totals[i])
+             for flag in (True, False)]  # fmt: skip
+    kinds = sorted((kind for kind in kinds if kind), key=lambda kind: totals[kind[0]])
+    chosen: list[int] = []
+    while len(chosen) < min(count, len(totals)):
+        for kind in kinds:
+            if kind and len(chosen) < count:
+                chosen.append(kind.pop(0))
+    return chosen
+
+
 def _search(
     cost: AnyCost,
     scenario: Scenario,
@@ -400,11 +426,13 @@ def _search(
     # parallelism that pays.
     limits = threadpool_limits(limits=1)
     try:
-        search = CostEvaluator(coarse or cost, method, warm=coarse is not None)
         # A start the caller gave skips the keyframe stage: it descends on every
         # frame from where it is, so θ* is never worse than it (descent never
         # goes up).
         staged = starts[: len(starts) - len(given)] if coarse is not None else starts
+        warm = stage_warmth(scenario.stage_starts if coarse is not None else "cold", len(staged))
+        evaluators = {flag: CostEvaluator(coarse or cost, method, warm=flag) for flag in set(warm)}
+        search = [evaluators[flag] for flag in warm]
         # The search stage, by successive halving where ``prune_at`` asks for it (restarts
         # far behind after a few iterations set aside, their end points still candidates);
         # the paper's algorithm never prunes.
@@ -415,9 +443,7 @@ def _search(
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
             # optimum of the full-resolution φ, whatever the keyframes said.
-            ranked = [
-                int(i) for i in np.argsort([run.final.total for run in runs])[: scenario.refine]
-            ]
+            ranked = most_promising([run.final.total for run in runs], warm, scenario.refine)
             bar.reset(total=(len(ranked) + len(given)) * max_iterations)
             fine = run_restarts(
                 CostEvaluator(cost, method),
@@ -459,6 +485,34 @@ def _search(
             exists = outcome.exists
             relaxed_work = (outcome.evaluations, outcome.frame_solves)
             finals = final_evaluations(constrained.relaxed if chosen.relaxed else cost, theta)
+            undershoot = timing_undershoot(cost, theta, finals, scenario)
+            if undershoot is not None:
+                # The estimate met the timing where Toppra does not: once more, with the
+                # estimate's bound tightened by the ratio measured here (referee.py).
+                ratio, slowdowns = undershoot
+                again = ConstrainedSearch(cost, tightened(scenario, ratio), bounds, bar=bar)
+                second = again.run({i: runs[i].history.thetas[-1] for i in range(len(runs))})
+                other = Placement.from_array(second.best.theta)
+                other_finals = final_evaluations(
+                    again.relaxed if second.best.relaxed else cost, other
+                )
+                other_slowdowns = retimed_slowdowns(cost, other, other_finals, scenario)
+                above = level_of("timing") - 1
+                relaxed_work = (relaxed_work[0] + second.evaluations,
+                                relaxed_work[1] + second.frame_solves)  # fmt: skip
+                faster = [s for s in other_slowdowns if s is not None]
+                if (
+                    len(faster) == len(other_slowdowns)
+                    and max(faster) < max((s for s in slowdowns if s is not None), default=np.inf)
+                    and (second.best.meets(above) or not chosen.meets(above))
+                ):
+                    # (The second round's end points were every run's: its indices are
+                    # the runs', its fresh starts numbered after them.)
+                    runs += second.fresh
+                    for index, label, more in second.runs:
+                        runs[index] = runs[index].continued_by(more, f"{label} (timing refereed)")
+                    best = second.best.run
+                    theta, margin_relaxed, finals = other, second.best.relaxed, other_finals
         else:
             finals = final_evaluations(cost, theta)
         if (

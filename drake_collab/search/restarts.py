@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
@@ -80,8 +81,20 @@ def worker_count(workers: int | None, restarts: int, callback: object) -> int:
     return max(1, min(int(workers), restarts))
 
 
+# One evaluator for every start, or one per start (e.g. warm and cold search stages).
+Evaluators = CostEvaluator | Sequence[CostEvaluator]
+
+
+def _per_start(evaluator: Evaluators, count: int) -> list[CostEvaluator]:
+    if isinstance(evaluator, CostEvaluator):
+        return [evaluator] * count
+    if len(evaluator) != count:
+        raise ValueError(f"{len(evaluator)} evaluators for {count} starts")
+    return list(evaluator)
+
+
 def _restarts_in_series(
-    evaluator: CostEvaluator,
+    evaluator: Evaluators,
     starts: list[np.ndarray],
     bounds: PlacementBounds,
     descent: DescentConfig,
@@ -91,6 +104,7 @@ def _restarts_in_series(
     labels: list[int] | None = None,
 ) -> list[RestartRun]:
     runs = []
+    evaluators = _per_start(evaluator, len(starts))
     for k, theta0 in enumerate(starts):
         restart = k if labels is None else labels[k]
         done = 0
@@ -106,7 +120,8 @@ def _restarts_in_series(
             return True
 
         try:
-            path, final = evaluator.descend(theta0, bounds, descent, max_iterations, on_iteration)
+            path, final = evaluators[k].descend(theta0, bounds, descent, max_iterations,
+                                                on_iteration)  # fmt: skip
         except Stopped as stop:
             runs.append(RestartRun(*stop.args))
             break
@@ -118,20 +133,24 @@ def _restarts_in_series(
 # What a worker process needs for every restart it runs. It is set once per
 # process by the pool's initializer and inherited through fork (never
 # pickled: a MultibodyPlant cannot be); the parent never reads it.
-_WORKER_JOB: tuple[CostEvaluator, PlacementBounds, DescentConfig, int] | None = None
+_WORKER_JOB: tuple[list[CostEvaluator], PlacementBounds, DescentConfig, int] | None = None
 
 
 def _start_worker(
-    evaluator: CostEvaluator, bounds: PlacementBounds, descent: DescentConfig, max_iterations: int
+    evaluators: list[CostEvaluator],
+    bounds: PlacementBounds,
+    descent: DescentConfig,
+    max_iterations: int,
 ) -> None:
     global _WORKER_JOB
-    _WORKER_JOB = (evaluator, bounds, descent, max_iterations)
+    _WORKER_JOB = (evaluators, bounds, descent, max_iterations)
 
 
-def _run_restart(theta0: np.ndarray) -> RestartRun:
-    """One restart in a worker process; its work is counted and sent back with it."""
+def _run_restart(k: int, theta0: np.ndarray) -> RestartRun:
+    """Restart ``k`` in a worker process; its work is counted and sent back with it."""
     assert _WORKER_JOB is not None, "the worker's initializer did not run"
-    evaluator, bounds, descent, max_iterations = _WORKER_JOB
+    evaluators, bounds, descent, max_iterations = _WORKER_JOB
+    evaluator = evaluators[k]
     cost = evaluator.cost
     evaluations, solves = cost.evaluations, cost.frame_solves
     path, final = evaluator.descend(theta0, bounds, descent, max_iterations, lambda *args: True)
@@ -139,7 +158,7 @@ def _run_restart(theta0: np.ndarray) -> RestartRun:
 
 
 def _restarts_in_processes(
-    evaluator: CostEvaluator,
+    evaluator: Evaluators,
     starts: list[np.ndarray],
     bounds: PlacementBounds,
     descent: DescentConfig,
@@ -158,9 +177,9 @@ def _restarts_in_processes(
         max_workers=workers,
         mp_context=context,
         initializer=dying_with_parent(_start_worker),
-        initargs=(evaluator, bounds, descent, max_iterations),
+        initargs=(_per_start(evaluator, len(starts)), bounds, descent, max_iterations),
     ) as pool:
-        futures = {pool.submit(_run_restart, theta): i for i, theta in enumerate(starts)}
+        futures = {pool.submit(_run_restart, i, theta): i for i, theta in enumerate(starts)}
         try:
             for future in as_completed(futures):
                 runs[futures[future]] = future.result()
@@ -183,7 +202,7 @@ def _restarts_in_processes(
 
 
 def run_restarts(
-    evaluator: CostEvaluator,
+    evaluator: Evaluators,
     starts: list[np.ndarray],
     bounds: PlacementBounds,
     descent: DescentConfig,
@@ -193,8 +212,8 @@ def run_restarts(
     bar: tqdm,
     labels: list[int] | None = None,
 ) -> list[RestartRun]:
-    """One descent from each start; ``labels``: the restarts' numbers the callback is told
-    (default 0, 1, …)."""
+    """One descent from each start, by ``evaluator`` (or by the start's own, a list as long
+    as ``starts``); ``labels``: the restarts' numbers the callback is told (default 0, 1, …)."""
     if workers > 1 and len(starts) > 1:
         return _restarts_in_processes(
             evaluator, starts, bounds, descent, max_iterations, min(workers, len(starts)), bar
@@ -205,7 +224,7 @@ def run_restarts(
 
 
 def pruned_restarts(
-    evaluator: CostEvaluator,
+    evaluator: Evaluators,
     starts: list[np.ndarray],
     bounds: PlacementBounds,
     descent: DescentConfig,
@@ -228,6 +247,7 @@ def pruned_restarts(
     :func:`run_restarts`.
     """
     marks = [m for m in prune_at if 0 < m < max_iterations] + [max_iterations]
+    evaluators = _per_start(evaluator, len(starts))
     runs: list[RestartRun | None] = [None] * len(starts)
     descending = list(range(len(starts)))
     done = 0
@@ -235,8 +255,8 @@ def pruned_restarts(
         resumed = [runs[i] for i in descending]
         thetas = [starts[i] if run is None else run.history.thetas[-1]
                   for i, run in zip(descending, resumed, strict=True)]  # fmt: skip
-        more = run_restarts(evaluator, thetas, bounds, descent, mark - done, workers, callback,
-                            bar, labels=descending)  # fmt: skip
+        more = run_restarts([evaluators[i] for i in descending], thetas, bounds, descent,
+                            mark - done, workers, callback, bar, labels=descending)  # fmt: skip
         # (The callback can stop the restarts in series early: fewer runs came back.)
         for i, run, new in zip(descending, resumed, more, strict=False):
             runs[i] = new if run is None else run.continued_by(new, f"continued at {done}")

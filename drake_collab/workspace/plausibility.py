@@ -34,6 +34,13 @@ Real recordings carry other defects, which the readers warn about
   (the KTH handovers peak at 2.5–2.7 m/s), named with their frames;
   :func:`despiked_demo` cuts such runs off at the start and end of a take and
   interpolates across them inside it (see :mod:`drake_collab.motion.defects`);
+* wrists turning faster than :data:`MAX_WRIST_TURN` (20 rad/s, 1146°/s) from one
+  frame to the next (the KTH sample's giver turns at 2050°/s over frames 305–306, a
+  three-frame tracking glitch: no arm follows that at the recorded speed;
+  ``CollaborativeDemo.smoothed`` does);
+* held frames: frames that repeat the one before exactly in every track, which
+  a system that drops frames and an export that holds the last one leave (the
+  KTH sample holds 76 of its 801); :func:`despiked_demo` interpolates them;
 * tracks identical to another's, or identical up to a constant offset (a file
   copied over another);
 * a skeleton whose height is off for a person (:data:`PERSON_HEIGHT_RANGE`,
@@ -56,7 +63,13 @@ import numpy as np
 import numpy.typing as npt
 
 from drake_collab.exceptions import InvalidInputError, PlausibilityWarning, shown
-from drake_collab.motion.defects import copied_tracks, demo_tracks, repaired, speed_spikes
+from drake_collab.motion.defects import (
+    copied_tracks,
+    demo_tracks,
+    held_frames,
+    repaired,
+    speed_spikes,
+)
 from drake_collab.motion.demo import MIN_FRAMES, CollaborativeDemo
 from drake_collab.motion.segments import segment_key
 
@@ -66,6 +79,7 @@ __all__ = [
     "FRAME_STEP_RANGE",
     "MAX_SCALE_RATIO",
     "MAX_WRIST_SPEED",
+    "MAX_WRIST_TURN",
     "PERSON_HEIGHT_RANGE",
     "TYPICAL_HEIGHT",
     "RECORDING_LENGTH_RANGE",
@@ -75,6 +89,7 @@ __all__ = [
     "characteristic_length",
     "check_copies",
     "check_demo",
+    "check_held_frames",
     "check_recording",
     "check_recording_scale",
     "check_scale",
@@ -90,6 +105,7 @@ DEMO_EXTENT_RANGE = (0.01, 5.0)
 WORKSPACE_EXTENT_RANGE = (0.01, 20.0)
 MAX_SCALE_RATIO = 20.0
 MAX_WRIST_SPEED = 5.0
+MAX_WRIST_TURN = 20.0  # [rad/s]
 PERSON_HEIGHT_RANGE = (1.4, 2.1)
 TYPICAL_HEIGHT = 1.7
 ARM_FRACTION = 0.30
@@ -299,6 +315,14 @@ _DESPIKE_HINT = (
     "and interpolate across those inside it, or check_plausible=False if the hands really "
     "move like this"
 )
+_TURN_HINT = (
+    "smooth the take (CollaborativeDemo.smoothed, e.g. over 0.1 s) before placing a robot "
+    "for it, or pass check_plausible=False if the hands really turn like this"
+)
+_HELD_HINT = (
+    "pass despike=True (CLI: --despike) to interpolate them, or smooth the take "
+    "(CollaborativeDemo.smoothed); check_plausible=False if the poses really repeat"
+)
 
 
 def _warn(problems: list[str], *, what: str, strict: bool, hint: str) -> list[str]:
@@ -332,21 +356,28 @@ def check_wrist_speeds(
     demo: Any,
     *,
     max_speed: float = MAX_WRIST_SPEED,
+    max_turn: float = MAX_WRIST_TURN,
     strict: bool = False,
     hint: str = _DESPIKE_HINT,
     source: str | None = None,
 ) -> list[str]:
-    """Check that neither wrist of a demonstration moves faster than ``max_speed`` [m/s].
+    """Check that neither wrist of a demonstration moves faster than ``max_speed`` [m/s]
+    or turns faster than ``max_turn`` [rad/s].
 
     Speeds are frame-to-frame steps (see :func:`~drake_collab.motion.defects.speed_spikes`);
-    each run of fast steps is named with its frames (0-based) and times [s]. Returns
-    the problems found; warns (:class:`PlausibilityWarning`) or, with ``strict``,
-    raises :class:`InvalidInputError`. ``source`` (e.g. the file) starts the message.
+    each run of fast steps is named with its frames (0-based) and times [s], and so is
+    each fast turn (position-only data have none). Returns the problems found; warns
+    (:class:`PlausibilityWarning`) or, with ``strict``, raises
+    :class:`InvalidInputError`. ``source`` (e.g. the file) starts the message.
     """
     limit = float(max_speed)
     if not (np.isfinite(limit) and limit > 0.0):
         raise InvalidInputError(f"max_speed must be positive and finite [m/s], got {max_speed!r}")
+    turn_limit = float(max_turn)
+    if not (np.isfinite(turn_limit) and turn_limit > 0.0):
+        raise InvalidInputError(f"max_turn must be positive and finite [rad/s], got {max_turn!r}")
     problems = []
+    turns = []
     t = demo.times
     for part in ("robot", "human"):
         spikes = speed_spikes(t, getattr(demo, part).positions, limit)
@@ -359,7 +390,45 @@ def check_wrist_speeds(
                 f"{_part_label(demo, part)} moves faster than {limit:g} m/s, which people's "
                 f"wrists hardly do, in {runs}{more}"
             )
-    return _warn(problems, what=_what(demo, source), strict=strict, hint=hint)
+        rate = getattr(demo, part).step_turn_rates()
+        fast: list[int] = [] if rate is None else np.flatnonzero(rate > turn_limit).tolist()
+        if rate is not None and fast:
+            worst = sorted(fast, key=lambda k: -rate[k])
+            steps = ", ".join(
+                f"{_frames(t, k, k + 1)} at {np.rad2deg(rate[k]):.0f}°/s" for k in worst[:8]
+            )
+            more = f" and {len(worst) - 8} more steps" if len(worst) > 8 else ""
+            turns.append(
+                f"{_part_label(demo, part)} turns faster than {np.rad2deg(turn_limit):.0f}°/s "
+                f"({turn_limit:g} rad/s), which people's wrists hardly do (a tracking "
+                f"glitch), in {steps}{more}"
+            )
+    said = _warn(problems, what=_what(demo, source), strict=strict, hint=hint)
+    return said + _warn(turns, what=_what(demo, source), strict=strict, hint=_TURN_HINT)
+
+
+def check_held_frames(
+    demo: Any,
+    *,
+    strict: bool = False,
+    hint: str = _HELD_HINT,
+    source: str | None = None,
+) -> list[str]:
+    """Check that no frame of a demonstration repeats the one before exactly in every
+    track (its parts and bodies): dropped frames an export filled by holding the last
+    (see :func:`~drake_collab.motion.defects.held_frames`). Returns the problems found."""
+    tracks, _ = demo_tracks(demo)
+    n = demo.num_frames
+    held = held_frames({name: track for name, track in tracks.items() if track.num_frames == n})
+    if not len(held):
+        return []
+    listed = ", ".join(str(int(k)) for k in held[:12]) + (", …" if len(held) > 12 else "")
+    problem = (
+        f"{len(held)} of {n} frames ({100 * len(held) / n:.1f} %) repeat the frame before "
+        f"exactly in every track (frames {listed}): frames the recording dropped and its "
+        "export held, so the step after each moves two frames' worth at twice the speed"
+    )
+    return _warn([problem], what=_what(demo, source), strict=strict, hint=hint)
 
 
 def check_copies(
@@ -499,17 +568,36 @@ def check_recording(
 ) -> list[str]:
     """The checks of a freshly read recording, each kind one warning; returns all problems.
 
-    Wrist speeds (:func:`check_wrist_speeds`), copied tracks (:func:`check_copies`)
+    Wrist speeds and turns (:func:`check_wrist_speeds`), held frames
+    (:func:`check_held_frames`), copied tracks (:func:`check_copies`)
     and heights (:func:`check_statures`): those in ``statures`` (person → (height
     [m], how), from a reader that measures them) and, for every other person in the
     demo's bodies, :func:`estimated_statures`.
     """
     problems = check_wrist_speeds(demo, max_speed=max_speed, source=source)
+    problems += check_held_frames(demo, source=source)
     problems += check_copies(demo, source=source)
     heights = dict(estimated_statures(getattr(demo, "bodies", None) or {}))
     heights.update(statures or {})
     problems += check_statures(heights, source=_what(demo, source))
     return problems
+
+
+def _mark_held(demo: CollaborativeDemo, suspect: dict[str, np.ndarray]) -> list[str]:
+    """Mark the demo's held frames suspect in both parts and every body (the system
+    dropped the whole frame); what was marked, as a note."""
+    n = demo.num_frames
+    tracks, _ = demo_tracks(demo)
+    held = held_frames({name: track for name, track in tracks.items() if track.num_frames == n})
+    if not len(held):
+        return []
+    for name in ["human", "robot", *(b for b in demo.bodies if demo.bodies[b].num_frames == n)]:
+        suspect.setdefault(name, np.zeros(n, dtype=bool))[held] = True
+    listed = ", ".join(str(int(k)) for k in held[:12]) + (", …" if len(held) > 12 else "")
+    return [
+        f"{len(held)} held frames (each repeating the frame before in every track: "
+        f"frames {listed}): interpolated in both parts and every body"
+    ]
 
 
 def despiked_demo(
@@ -518,7 +606,8 @@ def despiked_demo(
     max_speed: float = MAX_WRIST_SPEED,
     source: str | None = None,
 ) -> CollaborativeDemo:
-    """The demo with its wrists' speed spikes repaired, and one warning saying what was done.
+    """The demo with its wrists' speed spikes and its held frames repaired, and one
+    warning saying what was done.
 
     Each wrist's runs of steps faster than ``max_speed`` [m/s] (see
     :mod:`drake_collab.motion.defects`): a run at the start or end of the take is cut
@@ -526,7 +615,9 @@ def despiked_demo(
     and in the bodies of the same person (``"<role>/..."`` with the role from
     ``metadata["<part>_role"]``), since a failed solve moves the whole skeleton. A
     single fast step between two good stretches is named and left. What was done is
-    also stored as ``metadata["despiked"]`` (a list of sentences). Raises
+    also stored as ``metadata["despiked"]`` (a list of sentences). Held frames
+    (:func:`~drake_collab.motion.defects.held_frames`) are interpolated in both parts
+    and every body. Raises
     InvalidInputError when fewer than two frames would be left.
     """
     limit = float(max_speed)
@@ -566,6 +657,7 @@ def despiked_demo(
                     f"{where}: one fast step between two good stretches, left as it is "
                     "(nothing to interpolate across)"
                 )
+    notes += _mark_held(demo, suspect)
     if not notes:
         return demo
     if last - first + 1 < MIN_FRAMES:
