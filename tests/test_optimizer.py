@@ -495,3 +495,14 @@ def test_both_kinds_of_start_are_each_the_restart_they_would_be_alone(iiwa):
     assert np.array_equal(stage(runs["both"][0]), stage(runs["warm"][0]))
     assert np.array_equal(stage(runs["both"][1]), stage(runs["cold"][1]))
     assert not np.array_equal(stage(runs["warm"][1]), stage(runs["cold"][1]))
+
+
+def test_successive_halving_halves_each_kind_of_start_among_its_own(iiwa):
+    demo, model, _ = _recovery_problem(iiwa, num=8)
+    result = optimize_placement(demo, model, robot=iiwa, restarts=4, refine=1, prune_at=[2],
+                                max_iterations=6, stage_starts="both", workers=1,
+                                progress=False)  # fmt: skip
+    aside = {k for k, h in enumerate(result.history) if "set aside at 2" in h.stop_reason}
+    # Two warm (0, 2) and two cold (1, 3): at most one of each set aside, never a kind.
+    assert len({k % 2 for k in aside}) == len(aside) <= 2
+    assert {k % 2 for k in range(4) if k not in aside} == {0, 1}

@@ -49,7 +49,8 @@ class Measurements:
             beyond "not required").
         max_joint_step: the largest step allowed [rad]; None: not required.
         wrist_speed, wrist_turn: (N − 1,) how fast the demonstrated robot part (the
-            wrist, the tool) moves [m/s] and turns [rad/s] between frames n and n + 1
+            tracked wrist, or the tool path as given; not a tool point offset from the
+            wrist) moves [m/s] and turns [rad/s] between frames n and n + 1
             (a rigid placement changes neither; None: not given, ``wrist_turn`` None
             also for position-only data): where the arm cannot follow, the record
             says what the recording asked there.

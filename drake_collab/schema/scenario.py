@@ -122,7 +122,8 @@ class Scenario:
             took, and frames can stay on a worse branch of the arm's IK);
             ``"cold"``, from the rest posture along the path, as everywhere else (φ
             depends on θ alone); ``"both"`` (the default): every other restart warm,
-            from the first, and the refinement finishes the best of each in turn.
+            from the first, and the refinement finishes the best of each in turn
+            (several takes together always start cold).
             Measured on the paper's problem: warm φ* 1.709, cold −6.295 (BUILD_NOTES,
             "Cold search stage"); cold alone missed the comfort requirement once on
             the real KTH take where warm met it.

@@ -188,6 +188,8 @@ class ConstrainedSearch:
         scenario: the problem (its ``requirements``, ``descent``, ``max_iterations``).
         bounds: the search box.
         bar: the progress bar.
+        attempt: which run of the search this is (0 first; the timing referee's second is
+            1): the fresh starts of a later round are drawn anew.
 
     The phases' descents run in this process, one after another.
     """
@@ -199,8 +201,10 @@ class ConstrainedSearch:
         bounds: PlacementBounds,
         *,
         bar: tqdm,
+        attempt: int = 0,
     ) -> None:
         self.cost = cost
+        self.attempt = attempt
         self.relaxed = for_each_take(cost, relaxed_cost)
         self.scenario = scenario
         self.config = scenario.requirements
@@ -307,7 +311,8 @@ class ConstrainedSearch:
     ) -> tuple[list[Candidate], list[Continuation]]:
         """``phase_starts`` random placements (seeded by the scenario's seed), each repaired
         level by level up to ``level``; their paths are new runs after the restarts'."""
-        rng = np.random.default_rng([self.scenario.seed, 19, level])
+        key = [self.scenario.seed, 19, level] + ([self.attempt] if self.attempt else [])
+        rng = np.random.default_rng(key)
         found: list[Candidate] = []
         runs: list[Continuation] = []
         for _ in range(self.config.phase_starts):

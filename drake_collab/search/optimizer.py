@@ -433,13 +433,14 @@ def _search(
         warm = stage_warmth(scenario.stage_starts if coarse is not None else "cold", len(staged))
         evaluators = {flag: CostEvaluator(coarse or cost, method, warm=flag) for flag in set(warm)}
         search = [evaluators[flag] for flag in warm]
+        warm = [evaluator.warm for evaluator in search]  # (a sum of takes starts cold)
         # The search stage, by successive halving where ``prune_at`` asks for it (restarts
         # far behind after a few iterations set aside, their end points still candidates);
         # the paper's algorithm never prunes.
         prune_at = scenario.prune_at if coarse is not None else []
         runs = pruned_restarts(search, staged, bounds, scenario.descent, max_iterations,
                                workers, callback, bar, prune_at=prune_at,
-                               keep=scenario.refine)  # fmt: skip
+                               keep=scenario.refine, kinds=warm)  # fmt: skip
         if coarse is not None and not any(run.stopped for run in runs):
             # Finish the most promising restarts on every frame: θ* is a local
             # optimum of the full-resolution φ, whatever the keyframes said.
@@ -490,7 +491,8 @@ def _search(
                 # The estimate met the timing where Toppra does not: once more, with the
                 # estimate's bound tightened by the ratio measured here (referee.py).
                 ratio, slowdowns = undershoot
-                again = ConstrainedSearch(cost, tightened(scenario, ratio), bounds, bar=bar)
+                again = ConstrainedSearch(cost, tightened(scenario, ratio), bounds, bar=bar,
+                                          attempt=1)  # fmt: skip
                 second = again.run({i: runs[i].history.thetas[-1] for i in range(len(runs))})
                 other = Placement.from_array(second.best.theta)
                 other_finals = final_evaluations(
@@ -504,7 +506,8 @@ def _search(
                 if (
                     len(faster) == len(other_slowdowns)
                     and max(faster) < max((s for s in slowdowns if s is not None), default=np.inf)
-                    and (second.best.meets(above) or not chosen.meets(above))
+                    and min(second.best.requirements.levels_met, above)
+                    >= min(chosen.requirements.levels_met, above)
                 ):
                     # (The second round's end points were every run's: its indices are
                     # the runs', its fresh starts numbered after them.)
@@ -513,6 +516,8 @@ def _search(
                         runs[index] = runs[index].continued_by(more, f"{label} (timing refereed)")
                     best = second.best.run
                     theta, margin_relaxed, finals = other, second.best.relaxed, other_finals
+                    # (``exists`` stays the first round's: the second measured its timing
+                    # against the tightened bound, and the levels above it the same way.)
         else:
             finals = final_evaluations(cost, theta)
         if (

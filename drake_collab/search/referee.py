@@ -8,8 +8,8 @@ Drake's IK. On the 120 Hz KTH take the two differ by 9 % (1.41× against 1.54×)
 the search stopped at an estimate inside the 1.5× bound whose retiming is not.
 :func:`timing_undershoot` measures that ratio at the answer; the search then runs
 once more with the estimate's bound divided by it (:func:`tightened`), and keeps
-the new answer only where its retiming is faster and it meets every higher level
-the first one did.
+the new answer only where its retiming is faster and it meets at least as many
+of the higher levels as the first one did.
 """
 
 from __future__ import annotations
@@ -73,13 +73,17 @@ def timing_undershoot(
     estimate (≥ 1) among the takes whose estimate meets ``max_slowdown`` and whose
     retiming does not, and every take's retimed slowdown; None when there is none."""
     bound = scenario.requirements.max_slowdown * (1 + TOLERANCE["x"])
-    slowdowns = retimed_slowdowns(cost, theta, finals, scenario)
-    ratio = None
-    for take, final, slowdown in zip(take_costs(cost), finals, slowdowns, strict=True):
+    estimates = []
+    for take, final in zip(take_costs(cost), finals, strict=True):
         assert final.ik is not None
         with np.errstate(invalid="ignore", over="ignore"):
             speed = segment_speed_ratio(final.ik.q, take.demo.times, take.robot.velocity_limits)
-        estimate = velocity_slowdown(np.nan_to_num(speed, nan=0.0), take.demo.times)
+        estimates.append(velocity_slowdown(np.nan_to_num(speed, nan=0.0), take.demo.times))
+    if all(estimate > bound for estimate in estimates):
+        return None  # the search knows the timing is unmet: no retiming needed to say so
+    slowdowns = retimed_slowdowns(cost, theta, finals, scenario)
+    ratio = None
+    for estimate, slowdown in zip(estimates, slowdowns, strict=True):
         if slowdown is not None and estimate <= bound < slowdown:
             ratio = max(ratio or 1.0, slowdown / estimate)
     return None if ratio is None else (min(ratio, MAX_UNDERSHOOT), slowdowns)

@@ -235,6 +235,7 @@ def pruned_restarts(
     *,
     prune_at: list[int],
     keep: int,
+    kinds: Sequence[int] | None = None,
 ) -> list[RestartRun]:
     """The restarts by successive halving: all descend to the first of ``prune_at``
     (iterations), then the better half of those still descending (never fewer than
@@ -244,10 +245,12 @@ def pruned_restarts(
     one that stopped by itself (converged) is not continued but still ranks. Every
     continuation starts its descent afresh from where the last one ended (no BFGS
     memory carried over). With no marks below ``max_iterations`` this is one
-    :func:`run_restarts`.
+    :func:`run_restarts`. ``kinds`` (one label per start, e.g. warm or cold): each
+    kind is halved among its own, never below ``keep`` of it.
     """
     marks = [m for m in prune_at if 0 < m < max_iterations] + [max_iterations]
     evaluators = _per_start(evaluator, len(starts))
+    groups = list(kinds) if kinds is not None else [0] * len(starts)
     runs: list[RestartRun | None] = [None] * len(starts)
     descending = list(range(len(starts)))
     done = 0
@@ -267,11 +270,18 @@ def pruned_restarts(
             break
         going = [i for i, new in zip(descending, more, strict=True)
                  if new.history.stop_reason == "max_iterations"]  # fmt: skip
-        ranked = sorted(going, key=lambda i: _final_total(runs[i]))
-        survivors = min(len(ranked), max(keep, (len(ranked) + 1) // 2))
+        kept: list[int] = []
+        aside: list[int] = []
+        # Each kind of start is halved among its own (a warm φ does not rank cold basins).
+        for kind in sorted(set(groups[i] for i in going)):
+            ranked = sorted((i for i in going if groups[i] == kind),
+                            key=lambda i: _final_total(runs[i]))  # fmt: skip
+            survivors = min(len(ranked), max(keep, (len(ranked) + 1) // 2))
+            kept += ranked[:survivors]
+            aside += ranked[survivors:]
         # Those converged or set aside run no more: their part of the bar is done.
-        bar.update((len(descending) - survivors) * (max_iterations - done))
-        for i in ranked[survivors:]:
+        bar.update((len(descending) - len(kept)) * (max_iterations - done))
+        for i in aside:
             run = runs[i]
             assert run is not None
             runs[i] = RestartRun(
@@ -279,7 +289,7 @@ def pruned_restarts(
                         f"{done} iterations (the worse half)"),
                 run.final, run.evaluations, run.frame_solves,
             )  # fmt: skip
-        descending = sorted(ranked[:survivors])
+        descending = sorted(kept)
         if not descending:
             break
     assert all(run is not None for run in runs)

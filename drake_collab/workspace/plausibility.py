@@ -564,6 +564,7 @@ def check_recording(
     *,
     statures: Mapping[str, tuple[float, str]] | None = None,
     max_speed: float = MAX_WRIST_SPEED,
+    max_turn: float = MAX_WRIST_TURN,
     source: str | None = None,
 ) -> list[str]:
     """The checks of a freshly read recording, each kind one warning; returns all problems.
@@ -574,7 +575,7 @@ def check_recording(
     [m], how), from a reader that measures them) and, for every other person in the
     demo's bodies, :func:`estimated_statures`.
     """
-    problems = check_wrist_speeds(demo, max_speed=max_speed, source=source)
+    problems = check_wrist_speeds(demo, max_speed=max_speed, max_turn=max_turn, source=source)
     problems += check_held_frames(demo, source=source)
     problems += check_copies(demo, source=source)
     heights = dict(estimated_statures(getattr(demo, "bodies", None) or {}))
