@@ -32,25 +32,41 @@ from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost
 from drake_collab.search.restarts import RestartRun
 
+# A frame Drake's polish moved farther than this [rad] in some joint from the path's
+# answer left the path's branch: the batched solver converges the same objective to
+# 1e-6, so a polish moves a joint by far less unless it found another minimum.
+BRANCH_TOLERANCE = 0.1
+
 
 def final_evaluation(cost: PlacementCost, theta: Placement | npt.ArrayLike) -> CostBreakdown:
     """φ(θ) as every method reports it: Drake's IK polishing the batched path solve.
 
     The batched solver follows the path on one branch of the redundant arm's
     IK (the first frame from the rest posture); Drake's ``InverseKinematics``
-    then re-solves every frame from that answer, with that answer as the frame's
-    rest posture (the soft objective's small posture cost), so that Drake keeps
-    the path's self-motion (the smoothed one with ``batch.smoothness`` or
-    ``batch.step_bound``). The joint path is continuous, the numbers are Drake's,
-    and they depend on θ alone, not on the method or the search that found θ.
+    then re-solves every frame from that answer, on the same soft objective. A
+    frame whose polish leaves the path's branch (a joint more than
+    :data:`BRANCH_TOLERANCE` from the path's answer) is polished again with the
+    path's answer as its rest posture (the objective's small posture cost), which
+    keeps it there; with a smooth path (``batch.smoothness``, ``batch.step_bound``)
+    every frame's rest posture is its smoothed answer, so Drake keeps the smoothed
+    self-motion. The joint path is continuous, the numbers are Drake's, and they
+    depend on θ alone, not on the method or the search that found θ.
     """
     path = cost.evaluate(theta, backend="batch").ik
     assert path is not None
-    # Each frame's rest posture is the path's own answer: Drake's polish then stays on
-    # the path's branch and self-motion. (Towards the robot's rest posture, SNOPT took
-    # three frames of the 120 Hz KTH take onto another branch and back: a 36° jump of
-    # iiwa_joint_1 in 8 ms that the batched path did not have.)
-    return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=path.q)
+    if cost.batch_config.smooth:
+        return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=path.q)
+    polished = cost.evaluate(theta, q_init=path.q, backend="drake")
+    assert polished.ik is not None
+    left = np.max(np.abs(polished.ik.q - path.q), axis=1) > BRANCH_TOLERANCE
+    if not left.any():
+        return polished
+    # (Towards the robot's rest posture, SNOPT took frames 287–289 of the 120 Hz KTH
+    # take onto another branch and back: iiwa_joint_1 25° in 8 ms, 36× its speed limit,
+    # which the batched path did not do.)
+    rest = np.tile(cost.robot.rest_posture, (len(path.q), 1))
+    rest[left] = path.q[left]
+    return cost.evaluate(theta, q_init=path.q, backend="drake", q_rest=rest)
 
 
 @dataclass
