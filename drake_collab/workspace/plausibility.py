@@ -352,6 +352,12 @@ def _part_label(demo: Any, part: str) -> str:
     return f"the {part} wrist ({body!r})" if isinstance(body, str) and body else f"the {part} wrist"
 
 
+def _first_eight(items: list[str], what: str) -> str:
+    """The first eight of ``items``, joined, and how many more ``what`` there are."""
+    more = f" and {len(items) - 8} more {what}" if len(items) > 8 else ""
+    return ", ".join(items[:8]) + more
+
+
 def check_wrist_speeds(
     demo: Any,
     *,
@@ -382,26 +388,24 @@ def check_wrist_speeds(
     for part in ("robot", "human"):
         spikes = speed_spikes(t, getattr(demo, part).positions, limit)
         if spikes:
-            runs = ", ".join(
-                f"{_frames(t, s.first, s.last)} up to {s.peak:.3g} m/s" for s in spikes[:8]
+            runs = _first_eight(
+                [f"{_frames(t, s.first, s.last)} up to {s.peak:.3g} m/s" for s in spikes], "runs"
             )
-            more = f" and {len(spikes) - 8} more runs" if len(spikes) > 8 else ""
             problems.append(
                 f"{_part_label(demo, part)} moves faster than {limit:g} m/s, which people's "
-                f"wrists hardly do, in {runs}{more}"
+                f"wrists hardly do, in {runs}"
             )
         rate = getattr(demo, part).step_turn_rates()
         fast: list[int] = [] if rate is None else np.flatnonzero(rate > turn_limit).tolist()
         if rate is not None and fast:
-            worst = sorted(fast, key=lambda k: -rate[k])
-            steps = ", ".join(
-                f"{_frames(t, k, k + 1)} at {np.rad2deg(rate[k]):.0f}°/s" for k in worst[:8]
-            )
-            more = f" and {len(worst) - 8} more steps" if len(worst) > 8 else ""
+            steps = _first_eight(
+                [f"{_frames(t, k, k + 1)} at {np.rad2deg(rate[k]):.0f}°/s"
+                 for k in sorted(fast, key=lambda k: -rate[k])], "steps"
+            )  # fmt: skip
             turns.append(
                 f"{_part_label(demo, part)} turns faster than {np.rad2deg(turn_limit):.0f}°/s "
                 f"({turn_limit:g} rad/s), which people's wrists hardly do (a tracking "
-                f"glitch), in {steps}{more}"
+                f"glitch), in {steps}"
             )
     said = _warn(problems, what=_what(demo, source), strict=strict, hint=hint)
     return said + _warn(turns, what=_what(demo, source), strict=strict, hint=_TURN_HINT)
