@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from drake_collab.drake.robot import Robot
 from drake_collab.motion.trajectory import Trajectory
 
-__all__ = ["PlacementResult", "VelocityCheck"]
+__all__ = ["PlacementResult", "VelocityCheck", "retime_placed"]
 
 _FORMAT = "drake_collab.PlacementResult/1"
 # |q| [rad, or m for a prismatic joint] beyond this in a file is damage, not a posture.
@@ -211,7 +211,6 @@ class PlacementResult:
             robot: the robot (default: the scenario's, loaded; required for a
                 robot built in code).
         """
-        from drake_collab.drake.retime import smooth_and_retime
         from drake_collab.drake.robot import check_robot, load_robot
 
         if robot is None:
@@ -226,19 +225,14 @@ class PlacementResult:
                 f"robot '{robot.name}' has joints {robot.joint_names}, the result "
                 f"{self.joint_names}"
             )
-        ik = self.scenario.ik if self.scenario is not None else None
-        part = self.placed_demo.robot
-        uses_orientation = part.has_orientation and not (ik is not None and ik.position_only)
-        return smooth_and_retime(
+        return retime_placed(
             self.times,
             self.q,
+            self.placed_demo,
             robot=robot,
-            targets_p=part.positions,
-            targets_R=part.quaternions if uses_orientation else None,
-            human=self.placed_demo.human if self.placed_demo.has_partner else None,
+            scenario=self.scenario,
             velocity_limits=velocity_limits,
             acceleration_limits=acceleration_limits,
-            tool_offset=None if self.scenario is None else self.scenario.tool_offset_transform(),
         )
 
     def joint_trajectory(self) -> PiecewisePolynomial:
@@ -748,3 +742,35 @@ def warn_requirements(result: PlacementResult, *, stacklevel: int = 3) -> None:
             PlacementWarning,
             stacklevel=stacklevel,
         )
+
+
+def retime_placed(
+    times: np.ndarray,
+    q: np.ndarray,
+    placed: CollaborativeDemo,
+    *,
+    robot: Robot,
+    scenario: Scenario | None,
+    velocity_limits: npt.ArrayLike | None = None,
+    acceleration_limits: npt.ArrayLike | None = None,
+) -> Retiming:
+    """The joint path q (N, n) [rad] at ``times`` (N,) [s] retimed as
+    :meth:`PlacementResult.retime` does it: through the placed demonstration's robot part
+    (its orientations unless the scenario's IK is position-only), the scenario's tool
+    offset, the partner on the new clock; limits [rad/s], [rad/s²] default to the robot's."""
+    from drake_collab.drake.retime import smooth_and_retime
+
+    ik = scenario.ik if scenario is not None else None
+    part = placed.robot
+    uses_orientation = part.has_orientation and not (ik is not None and ik.position_only)
+    return smooth_and_retime(
+        times,
+        q,
+        robot=robot,
+        targets_p=part.positions,
+        targets_R=part.quaternions if uses_orientation else None,
+        human=placed.human if placed.has_partner else None,
+        velocity_limits=velocity_limits,
+        acceleration_limits=acceleration_limits,
+        tool_offset=None if scenario is None else scenario.tool_offset_transform(),
+    )

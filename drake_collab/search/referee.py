@@ -20,10 +20,10 @@ import numpy as np
 
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
-from drake_collab.drake.retime import smooth_and_retime
 from drake_collab.exceptions import DrakeCollabError
 from drake_collab.geometry.placement import Placement
 from drake_collab.requirements.measure import TOLERANCE, segment_speed_ratio, velocity_slowdown
+from drake_collab.results.placement_result import retime_placed
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost, take_costs
 
@@ -50,17 +50,9 @@ def _retimed(
 ) -> float | None:
     assert final.ik is not None
     placed = take.placed(theta)
-    part = placed.robot
-    uses_orientation = part.has_orientation and not scenario.ik.position_only
     try:
-        retiming = smooth_and_retime(
-            placed.times,
-            final.ik.q,
-            robot=take.robot,
-            targets_p=part.positions,
-            targets_R=part.quaternions if uses_orientation else None,
-            tool_offset=scenario.tool_offset_transform(),
-        )
+        retiming = retime_placed(placed.times, final.ik.q, placed, robot=take.robot,
+                                 scenario=scenario)  # fmt: skip
     except DrakeCollabError:
         return None  # the answer's record says why; nothing to calibrate by
     return float(retiming.slowdown)
