@@ -25,6 +25,10 @@ class RunMetadata(Mapping[str, Any]):
             restart; written and checked by :class:`~drake_collab.MultiTakeResult`).
         sweep: for a result of a sweep: its record (the job, the inputs' hash,
             the summary row; written and read by :mod:`drake_collab.sweep.records`).
+        path_program: for a tool path whose search answer missed reach, safety or
+            the joints: the repair program's record (``starts`` tried, the one that
+            ``won``, None if none did, its ``seconds``;
+            :mod:`drake_collab.search.path_program`).
 
     None where it does not apply (a result built by hand). Read-only as a
     mapping too (``metadata["workers"]``, ``metadata.get("sweep")``), holding
@@ -37,6 +41,7 @@ class RunMetadata(Mapping[str, Any]):
     joint_margin_relaxed: bool | None = None
     multi_take: dict[str, Any] | None = None
     sweep: dict[str, Any] | None = None
+    path_program: dict[str, Any] | None = None
 
     # ------------------------------------------------------------ the mapping view
     def __getitem__(self, key: str) -> Any:
@@ -86,7 +91,7 @@ class RunMetadata(Mapping[str, Any]):
                 path=path,
             )
         records: dict[str, dict[str, Any] | None] = {}
-        for key in ("multi_take", "sweep"):
+        for key in ("multi_take", "sweep", "path_program"):
             value = doc.get(key)
             if value is not None and not isinstance(value, Mapping):
                 raise DataFormatError(
@@ -98,6 +103,7 @@ class RunMetadata(Mapping[str, Any]):
             joint_margin_relaxed=relaxed,
             multi_take=records["multi_take"],
             sweep=records["sweep"],
+            path_program=records["path_program"],
         )
 
 

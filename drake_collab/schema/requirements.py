@@ -50,6 +50,13 @@ class RequirementsConfig:
             frames (e.g. B*'s 0.2 rad between the waypoints of a tool path); None:
             not required (the largest step is still reported). Where set and
             ``batch.step_bound`` is null, the path IK aims at 0.95 of it.
+        path_starts: where a tool path's answer misses reach, safety or the joints,
+            the starts of the program that solves θ and every frame's posture
+            together with those requirements as constraints
+            (:mod:`drake_collab.search.path_program`: the search's answer, each
+            restart's end, then seeded random first postures), the first that meets
+            more of them winning; 0: no such repair. A demonstration (with its
+            partner) is never repaired so.
     """
 
     constrained: bool = True
@@ -58,6 +65,7 @@ class RequirementsConfig:
     max_slowdown: float = 1.5
     phase_starts: int = 2
     max_joint_step: float | None = None
+    path_starts: int = 16
 
     def validate(self) -> "RequirementsConfig":
         """Check the fields; return self."""
@@ -95,9 +103,14 @@ class RequirementsConfig:
                     f"got {shown(step)}"
                 )
             self.max_joint_step = float(step)
-        starts = self.phase_starts
-        if not isinstance(starts, numbers.Integral) or isinstance(starts, bool) or starts < 1:
-            raise ConfigError(
-                f"requirements.phase_starts must be an integer >= 1, got {shown(starts)}"
-            )
+        for name, least in (("phase_starts", 1), ("path_starts", 0)):
+            starts = getattr(self, name)
+            if (
+                not isinstance(starts, numbers.Integral)
+                or isinstance(starts, bool)
+                or starts < least
+            ):
+                raise ConfigError(
+                    f"requirements.{name} must be an integer >= {least}, got {shown(starts)}"
+                )
         return self

@@ -52,6 +52,7 @@ from drake_collab.search.evaluator import AnyCost, for_each_take, take_costs
 from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.lexicographic import ConstrainedSearch
 from drake_collab.search.methods import CostEvaluator
+from drake_collab.search.path_program import repair_with_path_program
 from drake_collab.search.referee import retimed_slowdowns, tightened, timing_undershoot
 from drake_collab.search.restarts import (
     pruned_restarts,
@@ -322,6 +323,7 @@ def optimize_placement(
     )
     cost: AnyCost = SummedCost(costs) if several else costs[0]
     found = _search(cost, scenario, search_bounds, callback=callback, progress=progress)
+    found, program = _repaired(costs, scenario, search_bounds, found)
     with_cell, cell_error = robot_with_cell(robot, scenario)
     if cell_error is not None:
         warnings.warn(f"no cell clearance reported: {cell_error}", PlacementWarning, stacklevel=2)
@@ -331,6 +333,8 @@ def optimize_placement(
         tie = {} if not several else MultiTakeResult.take_metadata(
             k, len(costs), summed, found.best
         )  # fmt: skip
+        if program is not None:
+            tie["path_program"] = program
         results.append(
             take_result(
                 take_cost,
@@ -357,6 +361,22 @@ def optimize_placement(
         wall_time=found.wall_time,
         scenario=scenario,
     )
+
+
+def _repaired(
+    costs: list[PlacementCost], scenario: Scenario, bounds: PlacementBounds, found: Found
+) -> tuple[Found, dict[str, Any] | None]:
+    """A tool path's answer that misses reach, safety or the joints: θ and the joint
+    path solved together, those requirements as constraints (path_program.py); the
+    program's record (None: not run)."""
+    if (
+        len(costs) > 1
+        or scenario.method == "paper"
+        or not scenario.requirements.constrained
+        or any(run.stopped for run in found.runs)
+    ):
+        return found, None
+    return repair_with_path_program(costs[0], scenario, bounds, found)
 
 
 def stage_warmth(stage_starts: str, restarts: int) -> list[bool]:

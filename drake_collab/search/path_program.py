@@ -1,0 +1,382 @@
+"""θ and the whole joint path in one program (SNOPT): the repair of a tool path's answer.
+
+The search moves θ and lets the IK answer each frame; its answer is a function of θ
+alone. On a tool path that asks for a joint-step bound (B*'s |Δq| ≤ 0.2 rad between
+waypoints) that is often not enough: at a given θ the IK settles each frame on its
+own (the redundant arm's self-motion, the 6-DoF arm's branch), and the step bound
+holds only near the placements whose joint paths are continuous. Where the search's
+answer misses reach, safety or the joints, this program solves for the placement
+θ = (x, y, yaw) and every frame's posture q_1 … q_N together, the requirements as
+constraints:
+
+- reach: each component of the position error R_T,nᵀ (p_E(q_n) − p_T,n(θ)) and of the
+  rotation error vee(skew(R_T,nᵀ R_E(q_n))) (the sine of the angle times the axis)
+  within :data:`REACH_AIM`/√3 of the IK's tolerance: the norm is inside it, so every axis of any
+  frame is (the world's, the target's: B*'s log6 criterion);
+- safety: the capsules' soft minimum (τ = :data:`SOFT_MIN` [m], at most the true
+  minimum) ≥ the cell margin and the self margin, as the search measures them
+  (:mod:`drake_collab.batch.clearance`; the exact SceneGraph check stays the referee);
+- joints: the limits less the joint margin (bounds), and
+  |q_{n+1,j} − q_{n,j}| ≤ :data:`STEP_AIM` · ``max_joint_step`` (linear);
+
+with the smoothest path, Σ‖q_{n+1} − q_n‖² (tiny weight), as the objective among the
+answers near its start. SNOPT (Drake's) solves it from each start in turn — the
+search's answer, each restart's end with its own path, then the first frame from
+seeded random postures (B* draws up to 25 random IK starts per path) — and the first
+start whose answer (measured by Drake's forward kinematics) meets more of the levels
+than the search's answer wins. Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import numpy.typing as npt
+from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
+from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
+
+from drake_collab.cost.breakdown import CostBreakdown
+from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.drake.ik import _SUCCESS_SLACK, TrajectoryIkResult, margin_limits
+from drake_collab.geometry.placement import Placement, PlacementBounds
+from drake_collab.geometry.rotations import quaternion_to_matrix, rotation_angle
+from drake_collab.requirements import LEVELS, Requirements
+from drake_collab.schema.scenario import Scenario
+from drake_collab.search.answer import Found
+from drake_collab.search.lexicographic import requirements_at
+
+__all__ = ["PathProgram", "ProgramAnswer", "repair_with_path_program"]
+
+SOFT_MIN = 0.002  # [m] the clearances' soft-minimum length τ (at most the minimum)
+REACH_AIM = 0.95  # of the IK's tolerances (the answer is measured as it is, not polished)
+STEP_AIM = 0.975  # of max_joint_step (SNOPT's feasibility tolerance is 1e-6)
+SMOOTHNESS = 1.0e-3  # [1/rad²] weight of Σ‖Δq‖² among the feasible answers
+MAJOR_ITERATIONS = 100
+_UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
+_SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class ProgramAnswer:
+    """One solve of the program: θ [m, m, rad], q (N, n) [rad], whether SNOPT found
+    every constraint met, and the time it took [s]."""
+
+    theta: np.ndarray
+    q: np.ndarray
+    solved: bool
+    seconds: float
+
+
+class PathProgram:
+    """The program for one take of ``cost`` with the margins of ``scenario``.
+
+    Args:
+        cost: one take's placement cost (a tool path: no partner).
+        scenario: the problem (its IK tolerances, clearance margins, requirements).
+        bounds: the search box θ stays in.
+    """
+
+    def __init__(self, cost: PlacementCost, scenario: Scenario, bounds: PlacementBounds):
+        self.cost = cost
+        self.chain = cost.chain  # (with the tool offset)
+        robot = cost.robot
+        margin = max(scenario.ik.joint_margin, scenario.requirements.joint_margin)
+        self.lower, self.upper = margin_limits(robot.lower_limits, robot.upper_limits, margin)
+        self.bounds = bounds
+        placed = cost.placed(Placement())  # the path in D, z offset included
+        part = placed.robot
+        self.p_D = np.asarray(part.positions, dtype=float)
+        self.R_D = (
+            quaternion_to_matrix(np.asarray(part.quaternions, dtype=float))
+            if cost.uses_orientation
+            else None
+        )
+        # Per component in the target's frame, within 1/√3 of the tolerance: the norm is
+        # then inside it, so every axis of any frame is (the world's, the target's).
+        self.position_bound = REACH_AIM * scenario.ik.position_tolerance / math.sqrt(3.0)
+        angle = REACH_AIM * scenario.ik.orientation_tolerance
+        self.rotation_bound = math.sin(angle) / math.sqrt(3.0)
+        step = scenario.requirements.max_joint_step
+        self.step = None if step is None else STEP_AIM * step
+        self.clearance = cost.clearance_model
+        self.margins: list[tuple[str, float]] = []
+        if self.clearance is not None:
+            if cost.cell is not None:
+                self.margins.append(("cell", scenario.clearance.cell_margin))
+            if cost.clearance_config.self_collision and len(self.clearance.self_pairs):
+                self.margins.append(("self", scenario.clearance.self_margin))
+        self._pose_rows = 6 if self.R_D is not None else 3
+        self.rows = self._pose_rows + len(self.margins)
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.p_D)
+
+    # ------------------------------------------------------------------ constraints
+    def constraints(
+        self, theta: npt.ArrayLike, q: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The constraints' values (N, rows) and their Jacobians: d/dθ (N, rows, 3) and
+        d/dq_n (N, rows, n). Rows: the position error in the target's frame [m] (3),
+        the rotation error vee(skew(R_Tᵀ R_E)) (3, if oriented), then each clearance
+        [m] (cell, self)."""
+        x, y, yaw = (float(v) for v in np.asarray(theta, dtype=float))
+        q = np.asarray(q, dtype=float)
+        N, n = q.shape
+        R_E, p_E = self.chain.forward_kinematics(q)
+        J = self.chain.jacobian(q)  # (N, 6, n): angular rows, then linear
+        c, s = math.cos(yaw), math.sin(yaw)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        values = np.zeros((N, self.rows))
+        d_theta = np.zeros((N, self.rows, 3))
+        d_q = np.zeros((N, self.rows, n))
+        # e_p = R_Tᵀ (p_E − p_T), p_T = Rz p_D + t: the error in the target's frame.
+        d = (p_E - np.array([x, y, 0.0])) @ Rz  # Rzᵀ (p_E − t)
+        B = np.einsum("ij,njk->nik", Rz, self.R_D) if self.R_D is not None else None
+        if B is None:
+            values[:, 0:3] = d - self.p_D
+            d_q[:, 0:3] = np.einsum("ji,njk->nik", Rz, J[:, 3:])
+            d_theta[:, 0:3, 0:2] = -Rz.T[None, :, 0:2]
+            d_theta[:, 0:3, 2] = -d @ _SKEW_Z  # d/dyaw of Rzᵀ (p_E − t) = −[ẑ]× Rzᵀ (p_E − t)
+        else:
+            assert self.R_D is not None
+            Bt = B.transpose(0, 2, 1)  # R_Tᵀ = R_Dᵀ Rzᵀ
+            values[:, 0:3] = np.einsum("nji,nj->ni", self.R_D, d - self.p_D)
+            d_q[:, 0:3] = Bt @ J[:, 3:]
+            d_theta[:, 0:3, 0:2] = -Bt[:, :, 0:2]
+            d_theta[:, 0:3, 2] = -np.einsum("nji,jk,nk->ni", self.R_D, _SKEW_Z, d)
+            # R_err = R_Tᵀ R_E; e_R = vee(skew(R_err)) (sin θ times the axis);
+            # dR_err = [u]× R_err with u = R_Tᵀ ω (ω the world angular motion of E, or
+            # −ẑ for a yaw of the targets), so de_R = ½ (tr(R_err) I − R_err) u.
+            R_err = Bt @ R_E
+            values[:, 3] = 0.5 * (R_err[:, 2, 1] - R_err[:, 1, 2])
+            values[:, 4] = 0.5 * (R_err[:, 0, 2] - R_err[:, 2, 0])
+            values[:, 5] = 0.5 * (R_err[:, 1, 0] - R_err[:, 0, 1])
+            trace = np.trace(R_err, axis1=1, axis2=2)
+            G = 0.5 * (trace[:, None, None] * np.eye(3) - R_err) @ Bt
+            d_q[:, 3:6] = G @ J[:, :3]
+            d_theta[:, 3:6, 2] = -G[:, :, 2]
+        row = self._pose_rows
+        for k, (name, _) in enumerate(self.margins):
+            assert self.clearance is not None
+            measure = (
+                self.clearance.cell_clearance if name == "cell" else self.clearance.self_clearance
+            )
+            clear = measure(q, smoothing=SOFT_MIN)
+            finite = np.isfinite(clear.distance)
+            values[:, row + k] = np.where(finite, clear.distance, _UNBOUNDED)
+            d_q[:, row + k] = np.where(finite[:, None], clear.d_dq, 0.0)
+        return values, d_theta, d_q
+
+    def _row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        pose = [self.position_bound] * 3
+        if self.R_D is not None:
+            pose += [self.rotation_bound] * 3
+        lower = [-b for b in pose] + [margin for _, margin in self.margins]
+        upper = pose + [_UNBOUNDED] * len(self.margins)
+        N = self.num_frames
+        return np.tile(lower, N), np.tile(upper, N)
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, theta0: npt.ArrayLike, q0: npt.ArrayLike) -> ProgramAnswer:
+        """SNOPT from θ0 (3,) [m, m, rad] and q0 (N, n) [rad] (clipped into the limits)."""
+        started = time.perf_counter()
+        q0 = np.clip(np.asarray(q0, dtype=float), self.lower, self.upper)
+        N, n = q0.shape
+        prog = MathematicalProgram()
+        theta = prog.NewContinuousVariables(3, "theta")
+        Q = prog.NewContinuousVariables(N, n, "q")
+        prog.AddBoundingBoxConstraint(self.bounds.lower, self.bounds.upper, theta)
+        prog.AddBoundingBoxConstraint(np.tile(self.lower, N), np.tile(self.upper, N), Q.ravel())
+        rows = self.rows
+        columns = 3 + N * n
+        # One binding for every frame (one vectorised evaluation), its sparsity given:
+        # row block n depends on θ and q_n only.
+        frame_of_row = np.repeat(np.arange(N), rows)
+
+        def evaluate(z: np.ndarray) -> np.ndarray:
+            autodiff = z.dtype == object
+            values = ExtractValue(z).ravel() if autodiff else np.asarray(z, dtype=float)
+            v, d_theta, d_q = self.constraints(values[:3], values[3:].reshape(N, n))
+            if not autodiff:
+                return v.ravel()
+            jacobian = np.zeros((N * rows, columns))
+            jacobian[:, :3] = d_theta.reshape(N * rows, 3)
+            cols = 3 + frame_of_row[:, None] * n + np.arange(n)
+            np.put_along_axis(jacobian, cols, d_q.reshape(N * rows, n), axis=1)
+            # (Drake seeds z with the identity: its gradient is dz/dz.)
+            return InitializeAutoDiff(v.ravel(), jacobian)
+
+        lower, upper = self._row_bounds()
+        binding = prog.AddConstraint(evaluate, lower, upper, np.concatenate([theta, Q.ravel()]))
+        pattern = []
+        for r in range(N * rows):
+            frame = int(frame_of_row[r])
+            pattern += [(r, c) for c in range(3)]
+            pattern += [(r, 3 + frame * n + j) for j in range(n)]
+        binding.evaluator().SetGradientSparsityPattern(pattern)
+        difference = np.hstack([-np.eye(n), np.eye(n)])
+        for k in range(N - 1):
+            pair = np.concatenate([Q[k], Q[k + 1]])
+            if self.step is not None:
+                prog.AddLinearConstraint(
+                    difference, np.full(n, -self.step), np.full(n, self.step), pair
+                )
+            prog.AddQuadraticCost(
+                2.0 * SMOOTHNESS * difference.T @ difference, np.zeros(2 * n), pair, is_convex=True
+            )
+        prog.SetInitialGuess(theta, np.asarray(theta0, dtype=float))
+        prog.SetInitialGuess(Q, q0)
+        solver = SnoptSolver()
+        options = SolverOptions()
+        options.SetOption(solver.solver_id(), "Major iterations limit", MAJOR_ITERATIONS)
+        result = solver.Solve(prog, None, options)
+        return ProgramAnswer(
+            theta=np.asarray(result.GetSolution(theta), dtype=float),
+            q=np.asarray(result.GetSolution(Q), dtype=float).reshape(N, n),
+            solved=bool(result.is_success()),
+            seconds=time.perf_counter() - started,
+        )
+
+
+# ---------------------------------------------------------------------- the repair
+def measured_at(cost: PlacementCost, theta: Placement, q: np.ndarray) -> CostBreakdown:
+    """φ and its terms at θ with the joint path q (N, n) [rad] as it is, every frame's
+    pose by Drake's forward kinematics and judged by the IK's tolerances.
+
+    (Not polished by Drake's IK: along the redundant arm's self-motion its objective
+    is flat but for the small rest-posture term, and SNOPT stopped up to 0.03 rad away
+    along it, past the joint-step bound the program had met.)
+    """
+    placed = cost.placed(theta)
+    part = placed.robot
+    config = cost.ik_config
+    N = len(q)
+    reached_p, reached_quat = np.zeros((N, 3)), np.zeros((N, 4))
+    position_error, angle = np.zeros(N), np.full(N, np.nan)
+    success = np.zeros(N, dtype=bool)
+    quats = part.quaternions if cost.uses_orientation else None
+    targets = None if quats is None else quaternion_to_matrix(quats)
+    for k in range(N):
+        X = cost.robot.end_effector_pose(q[k])
+        if cost.tool_offset is not None:
+            X = X @ cost.tool_offset
+        p_err = X.translation() - part.positions[k]
+        reached_p[k], reached_quat[k] = X.translation(), X.rotation().ToQuaternion().wxyz()
+        position_error[k] = float(np.linalg.norm(p_err))
+        ok = bool(np.all(np.abs(p_err) <= config.position_tolerance + _SUCCESS_SLACK))
+        if targets is not None:
+            angle[k] = float(rotation_angle(targets[k], X.rotation().matrix()))
+            ok = ok and angle[k] <= config.orientation_tolerance + _SUCCESS_SLACK
+        success[k] = ok
+    ik = TrajectoryIkResult(
+        q=np.array(q, dtype=float),
+        success=success,
+        position_error=position_error,
+        orientation_error=angle,
+        reached_positions=reached_p,
+        reached_quaternions=reached_quat,
+        fallback=np.zeros(N, dtype=bool),
+        solver="path program (SNOPT)",
+    )
+    cost.evaluations += 1
+    return cost.breakdown(placed, ik, theta=theta)
+
+
+# The levels the program holds as constraints: reach, safety, joints.
+PROGRAM_LEVELS = LEVELS[: LEVELS.index("joints") + 1]
+
+
+def _starts(
+    cost: PlacementCost, found: Found, bounds: PlacementBounds, count: int, seed: int
+) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
+    """(θ, first-frame seed or None, joint path or None) to start from, in order: the
+    answer with its own path; the answer and each other restart's end with the batched
+    path from the rest posture; then in turn a θ drawn in the bounds (its path from the
+    rest posture) and one of those ends with the first frame from a random posture."""
+    answer = found.finals[0].ik
+    assert answer is not None
+    best = found.theta.to_array()
+    ends = sorted((run.final.total, i) for i, run in enumerate(found.runs) if i != found.best)
+    distinct = [best]
+    for _, i in ends:
+        theta = np.asarray(found.runs[i].history.thetas[-1], dtype=float)
+        if not any(np.allclose(theta, other, atol=1e-6) for other in distinct):
+            distinct.append(theta)
+    starts: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = [
+        (best, None, np.asarray(answer.q, dtype=float))
+    ]
+    # The answer's θ with its path from the rest posture (not Drake's polish of it), and
+    # every other end.
+    starts += [(theta, None, None) for theta in distinct]
+    # (A path generated about the base turns with joint 1: its placements lie far apart
+    # in yaw, and the program moves θ far from a start, but not from every start.)
+    rng = np.random.default_rng([seed, 21])
+    robot = cost.robot
+    k = 0
+    while len(starts) < count:
+        if k % 2 == 0:
+            starts.append((rng.uniform(bounds.lower, bounds.upper), None, None))
+        else:
+            first = rng.uniform(robot.lower_limits, robot.upper_limits)
+            starts.append((distinct[(k // 2) % len(distinct)], first, None))
+        k += 1
+    return starts[:count]
+
+
+def repair_with_path_program(
+    cost: PlacementCost, scenario: Scenario, bounds: PlacementBounds, found: Found
+) -> tuple[Found, dict[str, object] | None]:
+    """The search's answer, or the program's where it meets more of the levels.
+
+    Runs only where the answer misses reach, safety or the joints (robot-only tasks:
+    the partner moves with θ, which the program does not model). Returns the answer
+    and the record of the program's work (None: not run): starts tried, the one that
+    won (None: none), seconds.
+    """
+    config = scenario.requirements
+    count = config.path_starts
+    if count == 0 or cost.has_partner:
+        return found, None
+    held = len(PROGRAM_LEVELS)
+    current = requirements_at(cost, found.theta.to_array(), found.finals[0], config)
+    if current.levels_met >= held:
+        return found, None
+    started = time.perf_counter()
+    program = PathProgram(cost, scenario, bounds)
+    best_key = current.key()
+    won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
+    tried = 0
+    for index, (theta0, first, q0) in enumerate(_starts(cost, found, bounds, count, scenario.seed)):
+        tried = index + 1
+        if q0 is None:
+            path = cost.evaluate(theta0, q_init=first, backend="batch").ik
+            assert path is not None
+            q0 = path.q
+        answer = program.solve(theta0, q0)
+        if not answer.solved:
+            continue
+        theta = Placement.from_array(bounds.project(answer.theta))
+        final = measured_at(cost, theta, answer.q)
+        measured = requirements_at(cost, theta.to_array(), final, config)
+        if measured.key() < best_key:
+            best_key, won = measured.key(), (index, theta, final, measured)
+            if measured.levels_met >= held:
+                break
+    seconds = time.perf_counter() - started
+    record: dict[str, object] = {
+        "starts": tried,
+        "won": None if won is None else won[0],
+        "seconds": round(seconds, 3),
+    }
+    found = replace(found, wall_time=found.wall_time + seconds)
+    if won is None:
+        return found, record
+    _, theta, final, measured = won
+    exists = dict(found.exists)
+    for name in (r.name for r in measured if r.level <= held and r.met):
+        exists[name] = True
+    return replace(found, theta=theta, finals=[final], exists=exists), record

@@ -1,0 +1,190 @@
+"""θ and the whole joint path in one program (``search/path_program.py``): the constraints'
+Jacobian against central differences, a known answer recovered from a perturbed start,
+and the repair of a tool path's answer where the search's misses the joint step.
+
+Kept small: ≤ 6 waypoints, one restart, a few iterations, one worker.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from drake_collab import (
+    CollaborativeDemo,
+    ConfigError,
+    HumanWorkspaceModel,
+    Placement,
+    PlacementCost,
+    Scenario,
+    Trajectory,
+    optimize_placement,
+)
+from drake_collab.geometry.rotations import matrix_to_quaternion
+from drake_collab.results.metadata import RunMetadata
+from drake_collab.schema.requirements import RequirementsConfig
+from drake_collab.schema.solvers import placement_ik_config
+from drake_collab.search.optimizer import _with_floor, default_bounds
+from drake_collab.search.path_program import STEP_AIM, PathProgram, repair_with_path_program
+from drake_collab.synthetic import handover
+
+STEP = 0.2  # [rad] B*'s bound between waypoints
+
+
+def _walk(robot, num: int, seed: int, step: float = 0.15) -> np.ndarray:
+    """A random joint path from the rest posture, each step uniform in ±``step`` [rad]."""
+    rng = np.random.default_rng(seed)
+    q = [robot.rest_posture.copy()]
+    for _ in range(num - 1):
+        q.append(np.clip(q[-1] + rng.uniform(-step, step, robot.num_joints),
+                         robot.lower_limits, robot.upper_limits))  # fmt: skip
+    return np.array(q)
+
+
+def _tool_path(robot, q: np.ndarray) -> Trajectory:
+    """The end effector's poses along q with the base at the origin (θ = 0 reaches it)."""
+    poses = [robot.end_effector_pose(qi) for qi in q]
+    return Trajectory(
+        np.arange(len(q), dtype=float),
+        np.array([X.translation() for X in poses]),
+        matrix_to_quaternion(np.array([X.rotation().matrix() for X in poses])),
+    )
+
+
+def _scenario(**requirements) -> Scenario:
+    """B*'s criteria: no joint margin, the joint step bounded, the floor kept clear."""
+    scenario = Scenario(
+        ik=replace(placement_ik_config(), joint_margin=0.0),
+        requirements=RequirementsConfig(joint_margin=0.0, max_joint_step=STEP, **requirements),
+    )
+    _with_floor(scenario)
+    return scenario
+
+
+@pytest.fixture(scope="module")
+def problem(iiwa):
+    q = _walk(iiwa, 5, seed=3)
+    path = _tool_path(iiwa, q)
+    scenario = _scenario()
+    cost = PlacementCost.for_scenario(
+        scenario, robot=iiwa, demo=CollaborativeDemo.tool_path(path), workspace_model=None
+    )
+    bounds = default_bounds(iiwa, [cost.demo])
+    return q, path, scenario, cost, PathProgram(cost, scenario, bounds)
+
+
+def test_the_constraints_jacobian_matches_central_differences(problem):
+    q, _, _, _, program = problem
+    theta = np.array([0.1, -0.2, 0.4])
+    q = q + 0.05
+    _, d_theta, d_q = program.constraints(theta, q)
+    h = 1e-6
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        numeric = program.constraints(theta + e, q)[0] - program.constraints(theta - e, q)[0]
+        np.testing.assert_allclose(d_theta[:, :, i], numeric / (2 * h), atol=1e-7)
+    frame = 2
+    for j in range(q.shape[1]):
+        e = np.zeros_like(q)
+        e[frame, j] = h
+        numeric = program.constraints(theta, q + e)[0] - program.constraints(theta, q - e)[0]
+        np.testing.assert_allclose(d_q[frame, :, j], numeric[frame] / (2 * h), atol=1e-7)
+        # Frame n's rows depend on q_n alone.
+        others = np.delete(numeric, frame, axis=0)
+        assert np.abs(others).max() < 1e-9
+    # Rows: position (3), rotation (3), then the floor and the self clearance.
+    assert program.rows == 6 + len(program.margins)
+    assert [name for name, _ in program.margins] == ["cell", "self"]
+
+
+def test_a_perturbed_start_is_brought_onto_a_path_that_meets_every_constraint(problem, iiwa):
+    q_true, path, scenario, cost, program = problem
+    rng = np.random.default_rng(0)
+    start = q_true + rng.uniform(-0.1, 0.1, q_true.shape)
+    answer = program.solve(np.array([0.04, -0.03, 0.08]), start)
+    assert answer.solved
+    steps = np.abs(np.diff(answer.q, axis=0))
+    assert steps.max() <= STEP_AIM * STEP + 1e-6
+    assert np.all(answer.q >= iiwa.lower_limits - 1e-9)
+    assert np.all(answer.q <= iiwa.upper_limits + 1e-9)
+    # Reach, by Drake's forward kinematics (not the program's chain).
+    placed = cost.placed(Placement.from_array(answer.theta)).robot
+    for k, qk in enumerate(answer.q):
+        X = iiwa.end_effector_pose(qk)
+        assert np.abs(X.translation() - placed.positions[k]).max() <= 1e-3
+        w, x, y, z = placed.quaternions[k]
+        R_T = np.array(
+            [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+        )  # fmt: skip
+        cos = (np.trace(R_T.T @ X.rotation().matrix()) - 1) / 2
+        assert math.acos(min(1.0, cos)) <= scenario.ik.orientation_tolerance
+    model = cost.clearance_model
+    assert model.cell_clearance(answer.q).distance.min() >= scenario.clearance.cell_margin - 1e-6
+    assert model.self_clearance(answer.q).distance.min() >= scenario.clearance.self_margin - 1e-6
+
+
+def test_a_path_out_of_reach_everywhere_is_not_solved(problem, iiwa):
+    q_true, path, scenario, _, _ = problem
+    lifted = Trajectory(path.times, path.positions + [0.0, 0.0, 3.0], path.quaternions)
+    cost = PlacementCost.for_scenario(
+        scenario, robot=iiwa, demo=CollaborativeDemo.tool_path(lifted), workspace_model=None
+    )
+    program = PathProgram(cost, scenario, default_bounds(iiwa, [cost.demo]))
+    assert not program.solve(np.zeros(3), q_true).solved
+
+
+@pytest.fixture(scope="module")
+def repaired(iiwa):
+    # Each step up to 0.19 rad on every joint: at the search's answer the IK's own
+    # path (one restart, two iterations) steps further.
+    path = _tool_path(iiwa, _walk(iiwa, 6, seed=11, step=0.19))
+    quick = dict(restarts=1, max_iterations=2, keyframes=None, workers=1, progress=False)
+    off = optimize_placement(path, robot=iiwa, scenario=_scenario(path_starts=0), **quick)
+    on = optimize_placement(path, robot=iiwa, scenario=_scenario(), **quick)
+    return path, quick, off, on
+
+
+def test_the_program_repairs_a_tool_path_whose_answer_steps_too_far(repaired):
+    _, _, off, on = repaired
+    records = {r.name: r for r in off.requirements}
+    assert not all(records[n].met for n in ("reach", "joint step")), "the search alone met it"
+    assert "path_program" not in off.metadata
+    record = on.metadata["path_program"]
+    assert record["won"] is not None and record["starts"] >= record["won"] + 1
+    assert on.requirements.levels_met >= 3  # reach, safety, joints
+    assert np.abs(np.diff(on.q, axis=0)).max() <= STEP
+    assert on.all_reached
+    # The record survives the result's JSON.
+    assert RunMetadata.from_json(on.metadata.to_json()).path_program == record
+
+
+def test_a_repaired_answer_reruns_exactly_from_its_scenario(repaired, iiwa):
+    path, quick, _, on = repaired
+    again = optimize_placement(path, robot=iiwa, scenario=on.scenario, **quick)
+    assert again.theta == on.theta
+    np.testing.assert_array_equal(again.q, on.q)
+
+
+def test_a_demonstration_is_never_repaired_by_the_program(iiwa):
+    demo = handover(duration=1.0, rate_hz=4.0, seed=0)
+    model = HumanWorkspaceModel(n_components=1, random_state=0).fit(
+        np.random.default_rng(0).normal(0.0, 0.1, size=(50, 2))
+    )
+    scenario = _scenario()
+    cost = PlacementCost.for_scenario(scenario, robot=iiwa, demo=demo, workspace_model=model)
+    sentinel = object()
+    found, record = repair_with_path_program(cost, scenario, None, sentinel)  # type: ignore[arg-type]
+    assert found is sentinel and record is None
+
+
+def test_path_starts_is_checked():
+    with pytest.raises(ConfigError, match=r"requirements.path_starts must be an integer >= 0"):
+        RequirementsConfig(path_starts=-1).validate()
+    scenario = Scenario(requirements=RequirementsConfig(path_starts=3))
+    assert Scenario.from_yaml(scenario.to_yaml()).requirements.path_starts == 3
