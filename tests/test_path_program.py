@@ -101,6 +101,26 @@ def test_the_constraints_jacobian_matches_central_differences(problem):
     assert [name for name, _ in program.margins] == ["cell", "self"]
 
 
+def test_without_orientation_the_position_rows_jacobian_matches_central_differences(iiwa):
+    q = _walk(iiwa, 3, seed=5)
+    path = _tool_path(iiwa, q)
+    untimed = Trajectory(path.times, path.positions)  # no orientations
+    scenario = _scenario()
+    cost = PlacementCost.for_scenario(
+        scenario, robot=iiwa, demo=CollaborativeDemo.tool_path(untimed), workspace_model=None
+    )
+    program = PathProgram(cost, scenario, default_bounds(iiwa, [cost.demo]))
+    assert program.rows == 3 + len(program.margins)
+    theta = np.array([0.2, 0.1, -0.7])
+    _, d_theta, _ = program.constraints(theta, q)
+    h = 1e-6
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        numeric = program.constraints(theta + e, q)[0] - program.constraints(theta - e, q)[0]
+        np.testing.assert_allclose(d_theta[:, :, i], numeric / (2 * h), atol=1e-7)
+
+
 def test_a_perturbed_start_is_brought_onto_a_path_that_meets_every_constraint(problem, iiwa):
     q_true, path, scenario, cost, program = problem
     rng = np.random.default_rng(0)

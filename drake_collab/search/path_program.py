@@ -55,6 +55,9 @@ REACH_AIM = 0.95  # of the IK's tolerances (the answer is measured as it is, not
 STEP_AIM = 0.975  # of max_joint_step (SNOPT's feasibility tolerance is 1e-6)
 SMOOTHNESS = 1.0e-3  # [1/rad²] weight of Σ‖Δq‖² among the feasible answers
 MAJOR_ITERATIONS = 100
+# Paths longer than this are not repaired: Drake hands one binding's evaluator the
+# derivatives of every variable, so a solve's work grows with N² (64 waypoints: 0.3–7 s).
+MAX_FRAMES = 128
 _UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
@@ -140,7 +143,8 @@ class PathProgram:
             values[:, 0:3] = d - self.p_D
             d_q[:, 0:3] = np.einsum("ji,njk->nik", Rz, J[:, 3:])
             d_theta[:, 0:3, 0:2] = -Rz.T[None, :, 0:2]
-            d_theta[:, 0:3, 2] = -d @ _SKEW_Z  # d/dyaw of Rzᵀ (p_E − t) = −[ẑ]× Rzᵀ (p_E − t)
+            # d/dyaw of Rzᵀ (p_E − t) = −[ẑ]× d, as rows d [ẑ]×.
+            d_theta[:, 0:3, 2] = d @ _SKEW_Z
         else:
             assert self.R_D is not None
             Bt = B.transpose(0, 2, 1)  # R_Tᵀ = R_Dᵀ Rzᵀ
@@ -321,7 +325,7 @@ def _starts(
         if k % 2 == 0:
             starts.append((rng.uniform(bounds.lower, bounds.upper), None, None))
         else:
-            first = rng.uniform(robot.lower_limits, robot.upper_limits)
+            first = robot.random_positions(rng)  # (a joint without limits: within ±π)
             starts.append((distinct[(k // 2) % len(distinct)], first, None))
         k += 1
     return starts[:count]
@@ -332,14 +336,16 @@ def repair_with_path_program(
 ) -> tuple[Found, dict[str, object] | None]:
     """The search's answer, or the program's where it meets more of the levels.
 
-    Runs only where the answer misses reach, safety or the joints (robot-only tasks:
-    the partner moves with θ, which the program does not model). Returns the answer
+    Runs only where the answer misses reach, safety or the joints, for a path of at
+    most :data:`MAX_FRAMES` frames (robot-only tasks: the partner moves with θ, which
+    the program does not model). A repaired answer's joint path is the program's, not
+    the IK's function of θ: the result's metadata (``path_program``) says so. Returns the answer
     and the record of the program's work (None: not run): starts tried, the one that
     won (None: none), seconds.
     """
     config = scenario.requirements
     count = config.path_starts
-    if count == 0 or cost.has_partner:
+    if count == 0 or cost.has_partner or cost.num_frames > MAX_FRAMES:
         return found, None
     held = len(PROGRAM_LEVELS)
     current = requirements_at(cost, found.theta.to_array(), found.finals[0], config)
@@ -377,6 +383,10 @@ def repair_with_path_program(
         return found, record
     _, theta, final, measured = won
     exists = dict(found.exists)
-    for name in (r.name for r in measured if r.level <= held and r.met):
-        exists[name] = True
-    return replace(found, theta=theta, finals=[final], exists=exists), record
+    for r in measured:
+        # Met with every higher level met too (as the constrained search records it).
+        if r.met and r.level <= min(held, measured.levels_met + 1):
+            exists[r.name] = True
+    # (The program keeps the full joint margin: nothing was relaxed.)
+    repaired = replace(found, theta=theta, finals=[final], exists=exists, margin_relaxed=False)
+    return repaired, record
