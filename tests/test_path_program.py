@@ -208,3 +208,34 @@ def test_path_starts_is_checked():
         RequirementsConfig(path_starts=-1).validate()
     scenario = Scenario(requirements=RequirementsConfig(path_starts=3))
     assert Scenario.from_yaml(scenario.to_yaml()).requirements.path_starts == 3
+
+
+def test_the_exact_clearances_are_drakes_own_and_their_gradient_matches_central_differences(
+    problem,
+):
+    from drake_collab.drake.clearance import cell_clearance  # noqa: PLC0415
+    from drake_collab.search.answer import robot_with_cell  # noqa: PLC0415
+
+    q_true, _, scenario, cost, program = problem
+    exact = program.exact
+    assert exact is not None and exact.measures_cell and exact.measures_self
+    q = q_true.copy()
+    q[:, 1] += 0.6  # the arm bent down towards the floor
+    cell, d_cell, own, d_own = exact.evaluate(q, smoothing=1e-9)
+    with_cell, _ = robot_with_cell(cost.robot, scenario)
+    drake = cell_clearance(with_cell, q)
+    near = drake < exact.max_distance
+    assert near.any()
+    np.testing.assert_allclose(cell[near], drake[near], atol=1e-9)
+    # Smoothed, as the program uses it: gradients against central differences (a step
+    # well above the convex-mesh distance's own noise, ~1e-7 m).
+    h = 1e-3
+    _, d_cell, _, d_own = exact.evaluate(q, smoothing=0.002)
+    for j in range(q.shape[1]):
+        e = np.zeros_like(q)
+        e[:, j] = h
+        plus, _, plus_own, _ = exact.evaluate(q + e, smoothing=0.002)
+        minus, _, minus_own, _ = exact.evaluate(q - e, smoothing=0.002)
+        np.testing.assert_allclose(d_cell[:, j], (plus - minus) / (2 * h), atol=2e-3)
+        np.testing.assert_allclose(d_own[:, j], (plus_own - minus_own) / (2 * h), atol=2e-3)
+    assert np.abs(d_cell).max() > 0.05  # the floor pulls on the bent arm

@@ -13,9 +13,11 @@ constraints:
   rotation error vee(skew(R_T,nᵀ R_E(q_n))) (the sine of the angle times the axis)
   within :data:`REACH_AIM`/√3 of the IK's tolerance: the norm is inside it, so every axis of any
   frame is (the world's, the target's: B*'s log6 criterion);
-- safety: the capsules' soft minimum (τ = :data:`SOFT_MIN` [m], at most the true
-  minimum) ≥ the cell margin and the self margin, as the search measures them
-  (:mod:`drake_collab.batch.clearance`; the exact SceneGraph check stays the referee);
+- safety: the soft minimum (τ = :data:`SOFT_MIN` [m], at most the true minimum) of
+  Drake's exact signed distances (:mod:`drake_collab.drake.exact_distances`) ≥ the
+  cell margin and the self margin, on the pairs the search checks (the capsules the
+  search measures cover the links and are up to 4 cm short: the UR10e's generating
+  paths of the B* benchmark, 5 cm clear by Drake, were 1–4 cm by the capsules);
 - joints: the limits less the joint margin (bounds), and
   |q_{n+1,j} − q_{n,j}| ≤ :data:`STEP_AIM` · ``max_joint_step`` (linear);
 
@@ -40,13 +42,15 @@ from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.drake.exact_distances import ExactClearances
 from drake_collab.drake.ik import _SUCCESS_SLACK, TrajectoryIkResult, margin_limits
 from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.geometry.rotations import quaternion_to_matrix, rotation_angle
-from drake_collab.requirements import LEVELS, Requirements
+from drake_collab.requirements import LEVELS, Requirements, measure_requirements
+from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.scenario import Scenario
-from drake_collab.search.answer import Found
-from drake_collab.search.lexicographic import requirements_at
+from drake_collab.search.answer import Found, robot_with_cell
+from drake_collab.search.lexicographic import requirements_at, take_measurements
 
 __all__ = ["PathProgram", "ProgramAnswer", "repair_with_path_program"]
 
@@ -58,6 +62,7 @@ MAJOR_ITERATIONS = 100
 # Paths longer than this are not repaired: Drake hands one binding's evaluator the
 # derivatives of every variable, so a solve's work grows with N² (64 waypoints: 0.3–7 s).
 MAX_FRAMES = 128
+EXACT_REACH = 0.1  # [m] pairs this far beyond the margin are not measured (not near it)
 _UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
@@ -106,11 +111,13 @@ class PathProgram:
         self.step = None if step is None else STEP_AIM * step
         self.clearance = cost.clearance_model
         self.margins: list[tuple[str, float]] = []
+        self.exact: ExactClearances | None = None
         if self.clearance is not None:
             if cost.cell is not None:
                 self.margins.append(("cell", scenario.clearance.cell_margin))
             if cost.clearance_config.self_collision and len(self.clearance.self_pairs):
                 self.margins.append(("self", scenario.clearance.self_margin))
+            self.exact = exact_clearances(cost, scenario)
         self._pose_rows = 6 if self.R_D is not None else 3
         self.rows = self._pose_rows + len(self.margins)
 
@@ -164,15 +171,21 @@ class PathProgram:
             d_q[:, 3:6] = G @ J[:, :3]
             d_theta[:, 3:6, 2] = -G[:, :, 2]
         row = self._pose_rows
+        exact = None if self.exact is None else self.exact.evaluate(q, smoothing=SOFT_MIN)
         for k, (name, _) in enumerate(self.margins):
             assert self.clearance is not None
-            measure = (
-                self.clearance.cell_clearance if name == "cell" else self.clearance.self_clearance
-            )
-            clear = measure(q, smoothing=SOFT_MIN)
-            finite = np.isfinite(clear.distance)
-            values[:, row + k] = np.where(finite, clear.distance, _UNBOUNDED)
-            d_q[:, row + k] = np.where(finite[:, None], clear.d_dq, 0.0)
+            if exact is not None:
+                distance, gradient = exact[0:2] if name == "cell" else exact[2:4]
+            else:
+                measure = (
+                    self.clearance.cell_clearance
+                    if name == "cell"
+                    else self.clearance.self_clearance
+                )
+                distance, gradient = measure(q, smoothing=SOFT_MIN)
+            finite = np.isfinite(distance)
+            values[:, row + k] = np.where(finite, distance, _UNBOUNDED)
+            d_q[:, row + k] = np.where(finite[:, None], gradient, 0.0)
         return values, d_theta, d_q
 
     def _row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -244,6 +257,50 @@ class PathProgram:
             solved=bool(result.is_success()),
             seconds=time.perf_counter() - started,
         )
+
+
+def exact_clearances(cost: PlacementCost, scenario: Scenario) -> ExactClearances | None:
+    """Drake's exact distances for the program: the robot and the cell (every link
+    but the base, the floor included), and the self pairs the search checks (links
+    three or more joints apart, as B*); None: the robot has no SceneGraph."""
+    model = cost.clearance_model
+    if model is None:
+        return None
+    with_cell, _ = robot_with_cell(cost.robot, scenario) if cost.cell is not None else (None, None)
+    names = model.capsules.body_names
+    pairs = (
+        [(names[a], names[b]) for a, b in model.self_pairs]
+        if cost.clearance_config.self_collision
+        else []
+    )
+    margin = max(scenario.clearance.cell_margin, scenario.clearance.self_margin)
+    return ExactClearances(
+        with_cell if with_cell is not None else cost.robot,
+        cell=with_cell is not None,
+        self_pairs=pairs,
+        max_distance=margin + EXACT_REACH,
+    )
+
+
+def _requirements(
+    cost: PlacementCost,
+    theta: Placement,
+    final: CostBreakdown,
+    config: RequirementsConfig,
+    exact: ExactClearances | None,
+) -> Requirements:
+    """The requirements at θ with the answer ``final``, its clearances Drake's exact
+    ones where the program holds them so (the capsules are centimetres short)."""
+    assert final.ik is not None
+    measured = take_measurements(cost, theta, final.ik, config)
+    if exact is not None:
+        cell, _, own, _ = exact.evaluate(final.ik.q, smoothing=1e-9)
+        measured = replace(
+            measured,
+            cell=cell if exact.measures_cell else measured.cell,
+            self_collision=own if exact.measures_self else measured.self_collision,
+        )
+    return measure_requirements(measured)
 
 
 # ---------------------------------------------------------------------- the repair
@@ -348,11 +405,12 @@ def repair_with_path_program(
     if count == 0 or cost.has_partner or cost.num_frames > MAX_FRAMES:
         return found, None
     held = len(PROGRAM_LEVELS)
-    current = requirements_at(cost, found.theta.to_array(), found.finals[0], config)
-    if current.levels_met >= held:
+    if requirements_at(cost, found.theta.to_array(), found.finals[0], config).levels_met >= held:
         return found, None
     started = time.perf_counter()
     program = PathProgram(cost, scenario, bounds)
+    # Both answers judged alike: by the exact clearances where the program uses them.
+    current = _requirements(cost, found.theta, found.finals[0], config, program.exact)
     best_key = current.key()
     won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
     tried = 0
@@ -367,7 +425,7 @@ def repair_with_path_program(
             continue
         theta = Placement.from_array(bounds.project(answer.theta))
         final = measured_at(cost, theta, answer.q)
-        measured = requirements_at(cost, theta.to_array(), final, config)
+        measured = _requirements(cost, theta, final, config, program.exact)
         if measured.key() < best_key:
             best_key, won = measured.key(), (index, theta, final, measured)
             if measured.levels_met >= held:
