@@ -262,11 +262,18 @@ class PathProgram:
 def exact_clearances(cost: PlacementCost, scenario: Scenario) -> ExactClearances | None:
     """Drake's exact distances for the program: the robot and the cell (every link
     but the base, the floor included), and the self pairs the search checks (links
-    three or more joints apart, as B*); None: the robot has no SceneGraph."""
+    three or more joints apart, as B*); None (the capsules, then): the robot has no
+    SceneGraph, or no diagram of ours holds the cell (a robot built in code)."""
     model = cost.clearance_model
     if model is None:
         return None
-    with_cell, _ = robot_with_cell(cost.robot, scenario) if cost.cell is not None else (None, None)
+    with_cell = None
+    if cost.cell is not None:
+        with_cell, _ = robot_with_cell(cost.robot, scenario)
+        if with_cell is None or with_cell is cost.robot:
+            # No diagram of ours with the cell in it (a user's plant, or the cell could
+            # not be built): the capsules, which measure the cell as the search does.
+            return None
     names = model.capsules.body_names
     pairs = (
         [(names[a], names[b]) for a, b in model.self_pairs]
