@@ -76,17 +76,24 @@ def problem(iiwa):
     return q, path, scenario, cost, PathProgram(cost, scenario, bounds)
 
 
-def test_the_constraints_jacobian_matches_central_differences(problem):
-    q, _, _, _, program = problem
-    theta = np.array([0.1, -0.2, 0.4])
-    q = q + 0.05
-    _, d_theta, d_q = program.constraints(theta, q)
+def _check_theta_jacobian(program: PathProgram, theta: np.ndarray, q: np.ndarray) -> None:
+    """d(constraints)/dθ against central differences."""
+    _, d_theta, _ = program.constraints(theta, q)
     h = 1e-6
     for i in range(3):
         e = np.zeros(3)
         e[i] = h
         numeric = program.constraints(theta + e, q)[0] - program.constraints(theta - e, q)[0]
         np.testing.assert_allclose(d_theta[:, :, i], numeric / (2 * h), atol=1e-7)
+
+
+def test_the_constraints_jacobian_matches_central_differences(problem):
+    q, _, _, _, program = problem
+    theta = np.array([0.1, -0.2, 0.4])
+    q = q + 0.05
+    _check_theta_jacobian(program, theta, q)
+    _, _, d_q = program.constraints(theta, q)
+    h = 1e-6
     frame = 2
     for j in range(q.shape[1]):
         e = np.zeros_like(q)
@@ -111,14 +118,7 @@ def test_without_orientation_the_position_rows_jacobian_matches_central_differen
     )
     program = PathProgram(cost, scenario, default_bounds(iiwa, [cost.demo]))
     assert program.rows == 3 + len(program.margins)
-    theta = np.array([0.2, 0.1, -0.7])
-    _, d_theta, _ = program.constraints(theta, q)
-    h = 1e-6
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = h
-        numeric = program.constraints(theta + e, q)[0] - program.constraints(theta - e, q)[0]
-        np.testing.assert_allclose(d_theta[:, :, i], numeric / (2 * h), atol=1e-7)
+    _check_theta_jacobian(program, np.array([0.2, 0.1, -0.7]), q)
 
 
 def test_a_perturbed_start_is_brought_onto_a_path_that_meets_every_constraint(problem, iiwa):
