@@ -7,6 +7,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from drake_collab import ConfigError, IkConfig, InvalidInputError, solve_ik, solve_trajectory_ik
+from drake_collab.drake.ik import measure_path
 from drake_collab.geometry.rotations import rotation_angle
 
 TIGHT = IkConfig(position_tolerance=1e-5, orientation_tolerance=1e-4)
@@ -110,6 +111,23 @@ def test_reached_poses_are_forward_kinematics(lwr):
         np.testing.assert_allclose(result.reached_positions[n], X.translation(), atol=1e-14)
         q = X.rotation().ToQuaternion().wxyz()
         assert abs(abs(np.dot(q, result.reached_quaternions[n])) - 1) < 1e-12
+
+
+def test_a_path_measured_as_it_is_agrees_with_the_solver_that_made_it(lwr):
+    positions, quats = _circle(4, center=(0.5, 0.0, 0.6), radius=0.1)
+    positions[2] += [2.0, 0.0, 0.0]  # out of reach: the soft answer falls short
+    solved = solve_trajectory_ik(lwr, positions, quats, config=IkConfig(attempts=1))
+    measured = measure_path(lwr, solved.q, positions, quats, solver="mine")
+    np.testing.assert_array_equal(measured.success, solved.success)
+    np.testing.assert_array_equal(measured.success, [True, True, False, True])
+    for field in ("position_error", "orientation_error", "reached_positions"):
+        np.testing.assert_allclose(getattr(measured, field), getattr(solved, field), atol=1e-12)
+    assert measured.solver == "mine" and not measured.fallback.any() and solved.fallback[2]
+    # Position only: the orientation is neither judged nor reported.
+    loose = measure_path(lwr, solved.q, positions, None)
+    assert np.isnan(loose.orientation_error).all()
+    with pytest.raises(InvalidInputError, match=r"q must be \(4, 7\)"):
+        measure_path(lwr, solved.q[:3], positions, quats)
 
 
 def test_bad_inputs_are_named(iiwa):

@@ -389,23 +389,14 @@ def test_ctrl_c_keeps_finished_results_and_a_rerun_finishes(client, inputs, tmp_
         + f"scenario: {inputs}/scenario.yaml\n"
     )
     out = tmp_path / "sweep"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "drake_collab.sweep",
-            str(config),
-            "--out",
-            str(out),
-            "--workers",
-            "2",
-            "--quiet",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    # A shell starts its foreground job with SIGINT at its default; a runner that started
+    # pytest in the background (`cmd &`: SIGINT ignored, which every child inherits and
+    # Python keeps) would leave the sweep deaf to the Ctrl-C below.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = _start_sweep(config, out)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     try:
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not list(out.glob("*.npz")):
@@ -432,6 +423,18 @@ def test_ctrl_c_keeps_finished_results_and_a_rerun_finishes(client, inputs, tmp_
     rerun = run_sweep(jobs, out, client=client, progress=False, report=False)
     assert sorted(rerun.skipped) == finished
     assert sorted(rerun.computed + rerun.skipped) == sorted(job.name for job in jobs)
+
+
+def _start_sweep(config: Path, out: Path) -> subprocess.Popen[str]:
+    """The sweep CLI on 2 workers, in its own session (a process group to signal)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "drake_collab.sweep", str(config), "--out", str(out),
+         "--workers", "2", "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )  # fmt: skip
 
 
 @pytest.mark.slow

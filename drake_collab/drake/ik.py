@@ -35,6 +35,8 @@ __all__ = [
     "IkResult",
     "TrajectoryIkResult",
     "margin_limits",
+    "measure_path",
+    "reached_within",
     "solve_ik",
     "solve_trajectory_ik",
 ]
@@ -232,17 +234,10 @@ class _FrameSolver:
     def measure(
         self, q: np.ndarray, p_target: np.ndarray, R_target: RotationMatrix | None
     ) -> tuple[RigidTransform, np.ndarray, float]:
-        X = self.robot.end_effector_pose(q).multiply(self.X_EH)
-        p_err = X.translation() - p_target
-        angle = np.nan if R_target is None else float(rotation_angle(R_target, X.rotation()))
-        return X, p_err, angle
+        return _measure(self.robot, self.X_EH, q, p_target, R_target)
 
     def reached(self, p_err: np.ndarray, angle: float) -> bool:
-        cfg = self.config
-        ok = bool(np.all(np.abs(p_err) <= cfg.position_tolerance + _SUCCESS_SLACK))
-        if not np.isnan(angle):
-            ok = ok and angle <= cfg.orientation_tolerance + _SUCCESS_SLACK
-        return ok
+        return reached_within(p_err, angle, self.config)
 
     def solve(
         self,
@@ -277,6 +272,86 @@ class _FrameSolver:
                 X, p_err, angle = self.measure(q, p_target, R_target)
                 ok = self.reached(p_err, angle)
         return q, ok, fallback, X, p_err, angle
+
+
+def _measure(
+    robot: Robot,
+    X_EH: RigidTransform,
+    q: np.ndarray,
+    p_target: np.ndarray,
+    R_target: RotationMatrix | None,
+) -> tuple[RigidTransform, np.ndarray, float]:
+    """(X_WH by Drake's FK, p_err [m], angle [rad] or NaN) of q [rad] at one target."""
+    X = robot.end_effector_pose(q).multiply(X_EH)
+    p_err = X.translation() - p_target
+    angle = np.nan if R_target is None else float(rotation_angle(R_target, X.rotation()))
+    return X, p_err, angle
+
+
+def reached_within(p_err: npt.ArrayLike, angle: float, config: IkConfig) -> bool:
+    """Whether a frame is reached: every component of the position error p_err (3,) [m]
+    within ``config.position_tolerance`` and the angle [rad] (NaN: not asked) within
+    ``config.orientation_tolerance`` (with a slack for the solver's own tolerance)."""
+    ok = bool(np.all(np.abs(np.asarray(p_err)) <= config.position_tolerance + _SUCCESS_SLACK))
+    if not np.isnan(angle):
+        ok = ok and angle <= config.orientation_tolerance + _SUCCESS_SLACK
+    return ok
+
+
+def measure_path(
+    robot: Robot,
+    q: npt.ArrayLike,
+    positions: npt.ArrayLike,
+    quaternions: npt.ArrayLike | None = None,
+    *,
+    config: IkConfig | None = None,
+    tool_offset: RigidTransform | None = None,
+    solver: str = "",
+) -> TrajectoryIkResult:
+    """A joint path q (N, n) [rad] as it is, judged against the targets: every frame's
+    pose by Drake's forward kinematics, reached by :func:`reached_within`.
+
+    Args:
+        robot: the robot.
+        q: (N, n) joint positions [rad].
+        positions: (N, 3) targets p_WE [m] (p_WH with a tool offset).
+        quaternions: (N, 4) target orientations (w, x, y, z), or None (position only).
+        config: the tolerances (default ``IkConfig()``).
+        tool_offset: X_EH, see :func:`solve_ik`.
+        solver: the name recorded as the path's solver.
+    """
+    config = (config or IkConfig()).validate()
+    positions, quaternions = check_path(positions, quaternions)
+    if config.position_only:
+        quaternions = None
+    q = np.array(q, dtype=float)
+    num = positions.shape[0]
+    if q.shape != (num, robot.num_joints) or not np.all(np.isfinite(q)):
+        raise InvalidInputError(
+            f"q must be ({num}, {robot.num_joints}) finite joint positions [rad], "
+            f"got shape {q.shape}"
+        )
+    X_EH = RigidTransform() if tool_offset is None else rigid_transform(tool_offset)
+    success = np.zeros(num, dtype=bool)
+    p_err, angle = np.zeros(num), np.full(num, np.nan)
+    reached_p, reached_quat = np.zeros((num, 3)), np.zeros((num, 4))
+    for n in range(num):
+        R_target = None if quaternions is None else RotationMatrix(Quaternion(quaternions[n]))
+        X, err, angle[n] = _measure(robot, X_EH, q[n], positions[n], R_target)
+        success[n] = reached_within(err, angle[n], config)
+        p_err[n] = np.linalg.norm(err)
+        reached_p[n] = X.translation()
+        reached_quat[n] = X.rotation().ToQuaternion().wxyz()
+    return TrajectoryIkResult(
+        q=q,
+        success=success,
+        position_error=p_err,
+        orientation_error=angle,
+        reached_positions=reached_p,
+        reached_quaternions=reached_quat,
+        fallback=np.zeros(num, dtype=bool),
+        solver=solver,
+    )
 
 
 def _initial_guess(robot: Robot, q_guess: npt.ArrayLike | None) -> np.ndarray:

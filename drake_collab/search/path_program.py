@@ -43,9 +43,9 @@ from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.drake.exact_distances import ExactClearances
-from drake_collab.drake.ik import _SUCCESS_SLACK, TrajectoryIkResult, margin_limits
+from drake_collab.drake.ik import margin_limits, measure_path
 from drake_collab.geometry.placement import Placement, PlacementBounds
-from drake_collab.geometry.rotations import quaternion_to_matrix, rotation_angle
+from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.requirements import LEVELS, Requirements, measure_requirements
 from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.scenario import Scenario
@@ -321,35 +321,10 @@ def measured_at(cost: PlacementCost, theta: Placement, q: np.ndarray) -> CostBre
     """
     placed = cost.placed(theta)
     part = placed.robot
-    config = cost.ik_config
-    N = len(q)
-    reached_p, reached_quat = np.zeros((N, 3)), np.zeros((N, 4))
-    position_error, angle = np.zeros(N), np.full(N, np.nan)
-    success = np.zeros(N, dtype=bool)
-    quats = part.quaternions if cost.uses_orientation else None
-    targets = None if quats is None else quaternion_to_matrix(quats)
-    for k in range(N):
-        X = cost.robot.end_effector_pose(q[k])
-        if cost.tool_offset is not None:
-            X = X @ cost.tool_offset
-        p_err = X.translation() - part.positions[k]
-        reached_p[k], reached_quat[k] = X.translation(), X.rotation().ToQuaternion().wxyz()
-        position_error[k] = float(np.linalg.norm(p_err))
-        ok = bool(np.all(np.abs(p_err) <= config.position_tolerance + _SUCCESS_SLACK))
-        if targets is not None:
-            angle[k] = float(rotation_angle(targets[k], X.rotation().matrix()))
-            ok = ok and angle[k] <= config.orientation_tolerance + _SUCCESS_SLACK
-        success[k] = ok
-    ik = TrajectoryIkResult(
-        q=np.array(q, dtype=float),
-        success=success,
-        position_error=position_error,
-        orientation_error=angle,
-        reached_positions=reached_p,
-        reached_quaternions=reached_quat,
-        fallback=np.zeros(N, dtype=bool),
-        solver="path program (SNOPT)",
-    )
+    ik = measure_path(
+        cost.robot, q, part.positions, part.quaternions if cost.uses_orientation else None,
+        config=cost.ik_config, tool_offset=cost.tool_offset, solver="path program (SNOPT)",
+    )  # fmt: skip
     cost.evaluations += 1
     return cost.breakdown(placed, ik, theta=theta)
 
@@ -418,6 +393,12 @@ def repair_with_path_program(
     program = PathProgram(cost, scenario, bounds)
     # Both answers judged alike: by the exact clearances where the program uses them.
     current = _requirements(cost, found.theta, found.finals[0], config, program.exact)
+    if current.levels_met >= held:
+        # The capsules run short where Drake's exact distances are clear: nothing to mend.
+        seconds = time.perf_counter() - started
+        return replace(found, wall_time=found.wall_time + seconds), {
+            "starts": 0, "won": None, "seconds": round(seconds, 3),
+        }  # fmt: skip
     best_key = current.key()
     won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
     tried = 0
