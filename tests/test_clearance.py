@@ -32,6 +32,7 @@ from drake_collab.drake.clearance import (
     human_clearance,
     partner_bodies,
     partner_geometry,
+    robot_bodies,
     robot_geometries,
     self_clearance,
 )
@@ -197,6 +198,26 @@ def test_self_clearance_respects_the_models_filters(iiwa):
     # The iiwa's wrist links 5–7 are filtered; at the rest posture no unfiltered pair touches.
     d = self_clearance(iiwa, iiwa.rest_posture)
     assert d.shape == (1,) and 0.0 < d[0] < 0.5
+
+
+def test_self_clearance_on_named_pairs_counts_those_pairs_only(probe, iiwa):
+    q = [[0.0, 0.0, -math.pi / 2], [0.0, -math.pi / 2, 0.0]]
+    every = self_clearance(probe, q)
+    # Links 1 and 3 are the probe's only unfiltered pair, named in either order.
+    for pairs in ([("link1", "link3")], [("link3", "link1")]):
+        np.testing.assert_array_equal(self_clearance(probe, q, pairs=pairs), every)
+    # None named, or only a pair Drake filters (adjacent links): nothing is counted.
+    for pairs in ([], [("link1", "link2")]):
+        assert np.isinf(self_clearance(probe, q, pairs=pairs)).all()
+    # The pairs the search checks (three or more joints apart): never closer than every
+    # unfiltered pair, and farther where two links two joints apart are the closest.
+    pairs = ClearanceApproximation(iiwa).self_pair_bodies
+    chain = [body.name() for body in robot_bodies(iiwa)]
+    assert pairs and all(abs(chain.index(a) - chain.index(b)) >= 3 for a, b in pairs)
+    postures = iiwa.random_positions(np.random.default_rng(3), 40)
+    searched = self_clearance(iiwa, postures, pairs=pairs)
+    unfiltered = self_clearance(iiwa, postures)
+    assert np.all(searched >= unfiltered) and np.any(searched > unfiltered + 1e-3)
 
 
 # --------------------------------------------------------------------------- human: known answers

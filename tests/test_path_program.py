@@ -28,7 +28,7 @@ from drake_collab.results.metadata import RunMetadata
 from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.solvers import placement_ik_config
 from drake_collab.search.optimizer import _with_floor, default_bounds
-from drake_collab.search.path_program import STEP_AIM, PathProgram, repair_with_path_program
+from drake_collab.search.path_program import STEP_SLACK, PathProgram, repair_with_path_program
 from drake_collab.synthetic import handover
 
 STEP = 0.2  # [rad] B*'s bound between waypoints
@@ -103,9 +103,22 @@ def test_the_constraints_jacobian_matches_central_differences(problem):
         # Frame n's rows depend on q_n alone.
         others = np.delete(numeric, frame, axis=0)
         assert np.abs(others).max() < 1e-9
-    # Rows: position (3), rotation (3), then the floor and the self clearance.
-    assert program.rows == 6 + len(program.margins)
+    # Rows: position (3), rotation (3 + its cosine), then the floor and the self clearance.
+    assert program.rows == 7 + len(program.margins)
     assert [name for name, _ in program.margins] == ["cell", "self"]
+
+
+def test_a_half_turn_is_not_taken_for_the_target_orientation(problem):
+    q, _, _, _, program = problem
+    at_target = program.constraints(np.zeros(3), q)[0]
+    np.testing.assert_allclose(at_target[:, 6], 1.0, atol=1e-9)
+    # Every target turned half a turn about z: R_err is a half-turn, whose
+    # vee(skew) vanishes as at the target; only the cosine row (−1 < 0) refuses it.
+    turned = program.constraints(np.array([0.0, 0.0, np.pi]), q)[0]
+    assert np.abs(turned[:, 3:6]).max() < 1e-9
+    np.testing.assert_allclose(turned[:, 6], -1.0, atol=1e-9)
+    lower, _ = program._row_bounds()
+    assert np.all(turned.ravel()[6 :: program.rows] < lower[6 :: program.rows])
 
 
 def test_without_orientation_the_position_rows_jacobian_matches_central_differences(iiwa):
@@ -128,7 +141,7 @@ def test_a_perturbed_start_is_brought_onto_a_path_that_meets_every_constraint(pr
     answer = program.solve(np.array([0.04, -0.03, 0.08]), start)
     assert answer.solved
     steps = np.abs(np.diff(answer.q, axis=0))
-    assert steps.max() <= STEP_AIM * STEP + 1e-6
+    assert steps.max() <= STEP - STEP_SLACK + 1e-6
     assert np.all(answer.q >= iiwa.lower_limits - 1e-9)
     assert np.all(answer.q <= iiwa.upper_limits + 1e-9)
     # Reach, by Drake's forward kinematics (not the program's chain).

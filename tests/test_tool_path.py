@@ -308,6 +308,7 @@ def _folded_path(robot, frames=4):
 
 
 def test_self_collision_is_refused_where_the_placement_can_avoid_it_and_said_where_not(iiwa):
+    from drake_collab.batch.clearance import ClearanceApproximation
     from drake_collab.drake.clearance import self_clearance
 
     qs, path = _folded_path(iiwa)
@@ -317,6 +318,9 @@ def test_self_collision_is_refused_where_the_placement_can_avoid_it_and_said_whe
     free = optimize_placement(path, robot=iiwa, **options)
     assert free.requirements["reach"].met and free.requirements["self-collision"].met
     assert free.self_clearance is not None and free.self_clearance.min() >= 0.0
+    # Reported on the pairs the search keeps clear (three or more joints apart).
+    searched = ClearanceApproximation(iiwa).self_pair_bodies
+    np.testing.assert_array_equal(free.self_clearance, self_clearance(iiwa, free.q, pairs=searched))
     # Pinned at the recorded base placement, only folded solutions reach the path: reach
     # comes first, and the self-collision is reported, by Drake's exact check.
     pinned = PlacementBounds(x=(-0.01, 0.01), y=(-0.01, 0.01), yaw=(-0.01, 0.01))

@@ -965,6 +965,18 @@ class ClearanceApproximation:
         value, weights = self._minimum(d, np.ones(d.shape, dtype=bool), smoothing)
         return Clearance(value, self._d_dq(sides, np.tile(weights, 2), axes, origins))
 
+    @property
+    def self_pair_bodies(self) -> list[tuple[str, str]]:
+        """:attr:`self_pairs` by the names of their links' bodies (a body with several
+        capsules once per pair), in the order of :attr:`self_pairs`' first capsules."""
+        names = self.capsules.body_names
+        bodies: list[tuple[str, str]] = []
+        for a, b in self.self_pairs:
+            pair = (names[int(a)], names[int(b)])
+            if pair not in bodies:
+                bodies.append(pair)
+        return bodies
+
     def self_pair_distances(self, q: npt.ArrayLike) -> np.ndarray:
         """The approximate distance [m] of each self pair at q (N, n): (N, P), columns as
         :attr:`self_pairs`."""

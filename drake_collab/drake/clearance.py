@@ -341,9 +341,22 @@ class _PairMinimum(NamedTuple):
 
 
 def _pairwise_minimum(
-    robot: Robot, q: np.ndarray, cell: set[GeometryId] | None, *, self_pairs: bool
+    robot: Robot,
+    q: np.ndarray,
+    cell: set[GeometryId] | None,
+    *,
+    self_pairs: bool,
+    only: Collection[tuple[str, str]] | None = None,
 ) -> _PairMinimum:
     ours = set(robot_geometries(robot))
+    counted = None
+    if only is not None:
+        # The robot's own pairs to count, by the names of the two links' bodies.
+        named = {frozenset(pair) for pair in only}
+        body = {g: robot.plant.get_body(BodyIndex(_body_of(robot, g))).name() for g in ours}
+        counted = {
+            frozenset((a, b)) for a in ours for b in ours if frozenset((body[a], body[b])) in named
+        }
     n_frames = q.shape[0]
     cell_min = np.full(n_frames, np.inf)
     self_min = np.full(n_frames, np.inf)
@@ -353,7 +366,7 @@ def _pairwise_minimum(
         for pair in query.ComputeSignedDistancePairwiseClosestPoints():
             a_ours, b_ours = pair.id_A in ours, pair.id_B in ours
             if a_ours and b_ours:
-                if self_pairs:
+                if self_pairs and (counted is None or frozenset((pair.id_A, pair.id_B)) in counted):
                     self_min[k] = min(self_min[k], pair.distance)
             elif cell is not None and (
                 (a_ours and pair.id_B in cell) or (b_ours and pair.id_A in cell)
@@ -385,18 +398,23 @@ def cell_clearance(
     return _pairwise_minimum(robot, q, cell, self_pairs=False).cell
 
 
-def self_clearance(robot: Robot, q: npt.ArrayLike) -> np.ndarray:
+def self_clearance(
+    robot: Robot, q: npt.ArrayLike, *, pairs: Collection[tuple[str, str]] | None = None
+) -> np.ndarray:
     """Per frame, the smallest signed distance [m] between unfiltered pairs of robot links.
 
     Args:
         robot: the robot (its plant's collision filters say which pairs count).
         q: joint positions (N, n) [rad] (a single posture (n,) is one frame).
+        pairs: only these pairs of links, by their bodies' names (e.g. the pairs the
+            search checks, :attr:`ClearanceApproximation.self_pair_bodies`); None: every
+            unfiltered pair.
 
     Returns:
         (N,) [m], negative where two links penetrate; inf if every pair is filtered.
     """
     q = check_postures(robot, q)
-    return _pairwise_minimum(robot, q, None, self_pairs=True).self
+    return _pairwise_minimum(robot, q, None, self_pairs=True, only=pairs).self
 
 
 # --------------------------------------------------------------------------- the partner

@@ -211,7 +211,11 @@ def _exact_clearances(
     if robot.scene_graph is None:
         return out
     if scenario.clearance.self_collision:
-        out["self_clearance"] = self_clearance(robot, q)
+        # The pairs the search keeps clear (links three or more joints apart, as B*;
+        # none the approximation always overlaps); every unfiltered pair without one.
+        model = cost.clearance_model
+        pairs = None if model is None else model.self_pair_bodies
+        out["self_clearance"] = self_clearance(robot, q, pairs=pairs)
     if with_cell is not None:
         try:
             out["clearance"] = cell_clearance(with_cell, q)

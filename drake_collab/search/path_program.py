@@ -12,14 +12,15 @@ constraints:
 - reach: each component of the position error R_T,nᵀ (p_E(q_n) − p_T,n(θ)) and of the
   rotation error vee(skew(R_T,nᵀ R_E(q_n))) (the sine of the angle times the axis)
   within :data:`REACH_AIM`/√3 of the IK's tolerance: the norm is inside it, so every axis of any
-  frame is (the world's, the target's: B*'s log6 criterion);
+  frame is (the world's, the target's: B*'s log6 criterion); and the cosine of the
+  rotation error's angle ≥ 0 (the sine is small near a half-turn too);
 - safety: the soft minimum (τ = :data:`SOFT_MIN` [m], at most the true minimum) of
   Drake's exact signed distances (:mod:`drake_collab.drake.exact_distances`) ≥ the
   cell margin and the self margin, on the pairs the search checks (the capsules the
   search measures cover the links and are up to 4 cm short: the UR10e's generating
   paths of the B* benchmark, 5 cm clear by Drake, were 1–4 cm by the capsules);
 - joints: the limits less the joint margin (bounds), and
-  |q_{n+1,j} − q_{n,j}| ≤ :data:`STEP_AIM` · ``max_joint_step`` (linear);
+  |q_{n+1,j} − q_{n,j}| ≤ ``max_joint_step`` − :data:`STEP_SLACK` (linear);
 
 with the smoothest path, Σ‖q_{n+1} − q_n‖² (tiny weight), as the objective among the
 answers near its start. SNOPT (Drake's) solves it from each start in turn — the
@@ -56,7 +57,10 @@ __all__ = ["PathProgram", "ProgramAnswer", "repair_with_path_program"]
 
 SOFT_MIN = 0.002  # [m] the clearances' soft-minimum length τ (at most the minimum)
 REACH_AIM = 0.95  # of the IK's tolerances (the answer is measured as it is, not polished)
-STEP_AIM = 0.975  # of max_joint_step (SNOPT's feasibility tolerance is 1e-6)
+# [rad] under max_joint_step: SNOPT meets its linear constraints to 1e-6. (A margin of
+# 2.5 % instead made the B* benchmark's 64-waypoint paths infeasible for a 6-DoF arm at
+# their own generating placement: their steps are drawn up to the bound.)
+STEP_SLACK = 1.0e-5
 SMOOTHNESS = 1.0e-3  # [1/rad²] weight of Σ‖Δq‖² among the feasible answers
 MAJOR_ITERATIONS = 100
 # Paths longer than this are not repaired: Drake hands one binding's evaluator the
@@ -108,7 +112,7 @@ class PathProgram:
         angle = REACH_AIM * scenario.ik.orientation_tolerance
         self.rotation_bound = math.sin(angle) / math.sqrt(3.0)
         step = scenario.requirements.max_joint_step
-        self.step = None if step is None else STEP_AIM * step
+        self.step = None if step is None else step - STEP_SLACK
         self.clearance = cost.clearance_model
         self.margins: list[tuple[str, float]] = []
         self.exact: ExactClearances | None = None
@@ -118,7 +122,7 @@ class PathProgram:
             if cost.clearance_config.self_collision and len(self.clearance.self_pairs):
                 self.margins.append(("self", scenario.clearance.self_margin))
             self.exact = exact_clearances(cost, scenario)
-        self._pose_rows = 6 if self.R_D is not None else 3
+        self._pose_rows = 7 if self.R_D is not None else 3
         self.rows = self._pose_rows + len(self.margins)
 
     @property
@@ -131,8 +135,8 @@ class PathProgram:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The constraints' values (N, rows) and their Jacobians: d/dθ (N, rows, 3) and
         d/dq_n (N, rows, n). Rows: the position error in the target's frame [m] (3),
-        the rotation error vee(skew(R_Tᵀ R_E)) (3, if oriented), then each clearance
-        [m] (cell, self)."""
+        the rotation error vee(skew(R_Tᵀ R_E)) and the cosine of its angle (3 + 1, if
+        oriented), then each clearance [m] (cell, self)."""
         x, y, yaw = (float(v) for v in np.asarray(theta, dtype=float))
         q = np.asarray(q, dtype=float)
         N, n = q.shape
@@ -170,6 +174,12 @@ class PathProgram:
             G = 0.5 * (trace[:, None, None] * np.eye(3) - R_err) @ Bt
             d_q[:, 3:6] = G @ J[:, :3]
             d_theta[:, 3:6, 2] = -G[:, :, 2]
+            # cos(angle) = (tr(R_err) − 1)/2 ≥ 0: vee(skew) is small near a half-turn too.
+            # d tr([u]× R_err) = −2 u·e_R, so d cos = −e_R·u.
+            e_R = values[:, 3:6]
+            values[:, 6] = 0.5 * (trace - 1.0)
+            d_q[:, 6] = -np.einsum("ni,nij,njk->nk", e_R, Bt, J[:, :3])
+            d_theta[:, 6, 2] = np.einsum("ni,ni->n", e_R, Bt[:, :, 2])
         row = self._pose_rows
         exact = None if self.exact is None else self.exact.evaluate(q, smoothing=SOFT_MIN)
         for k, (name, _) in enumerate(self.margins):
@@ -192,8 +202,10 @@ class PathProgram:
         pose = [self.position_bound] * 3
         if self.R_D is not None:
             pose += [self.rotation_bound] * 3
-        lower = [-b for b in pose] + [margin for _, margin in self.margins]
-        upper = pose + [_UNBOUNDED] * len(self.margins)
+        lower = [-b for b in pose] + ([0.0] if self.R_D is not None else [])
+        upper = pose + ([1.0 + 1e-9] if self.R_D is not None else [])
+        lower += [margin for _, margin in self.margins]
+        upper += [_UNBOUNDED] * len(self.margins)
         N = self.num_frames
         return np.tile(lower, N), np.tile(upper, N)
 
@@ -253,7 +265,8 @@ class PathProgram:
         result = solver.Solve(prog, None, options)
         return ProgramAnswer(
             theta=np.asarray(result.GetSolution(theta), dtype=float),
-            q=np.asarray(result.GetSolution(Q), dtype=float).reshape(N, n),
+            # (SNOPT holds bounds to its feasibility tolerance; the limits are exact.)
+            q=np.clip(result.GetSolution(Q).reshape(N, n), self.lower, self.upper),
             solved=bool(result.is_success()),
             seconds=time.perf_counter() - started,
         )
@@ -274,12 +287,7 @@ def exact_clearances(cost: PlacementCost, scenario: Scenario) -> ExactClearances
             # No diagram of ours with the cell in it (a user's plant, or the cell could
             # not be built): the capsules, which measure the cell as the search does.
             return None
-    names = model.capsules.body_names
-    pairs = (
-        [(names[a], names[b]) for a, b in model.self_pairs]
-        if cost.clearance_config.self_collision
-        else []
-    )
+    pairs = model.self_pair_bodies if cost.clearance_config.self_collision else []
     margin = max(scenario.clearance.cell_margin, scenario.clearance.self_margin)
     return ExactClearances(
         with_cell if with_cell is not None else cost.robot,
