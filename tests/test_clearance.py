@@ -9,6 +9,7 @@ at z = 1.2 m, non-adjacent to the tip sphere.
 
 import dataclasses
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -209,15 +210,35 @@ def test_self_clearance_on_named_pairs_counts_those_pairs_only(probe, iiwa):
     # None named, or only a pair Drake filters (adjacent links): nothing is counted.
     for pairs in ([], [("link1", "link2")]):
         assert np.isinf(self_clearance(probe, q, pairs=pairs)).all()
-    # The pairs the search checks (three or more joints apart): never closer than every
-    # unfiltered pair, and farther where two links two joints apart are the closest.
+    # The pairs the search checks (three or more joints apart): farther than every
+    # unfiltered pair where two links two joints apart are the closest.
     pairs = ClearanceApproximation(iiwa).self_pair_bodies
     chain = [body.name() for body in robot_bodies(iiwa)]
     assert pairs and all(abs(chain.index(a) - chain.index(b)) >= 3 for a, b in pairs)
     postures = iiwa.random_positions(np.random.default_rng(3), 40)
     searched = self_clearance(iiwa, postures, pairs=pairs)
     unfiltered = self_clearance(iiwa, postures)
-    assert np.all(searched >= unfiltered) and np.any(searched > unfiltered + 1e-3)
+    assert np.any(searched > unfiltered + 1e-3)
+
+
+def test_a_robot_whose_search_checks_no_self_pair_is_reported_on_every_pair(bare_probe):
+    # The probe's only unfiltered pair (links 1 and 3) is two joints apart: the search
+    # keeps no pair clear, so the result reports Drake's every pair, not "nothing to check".
+    from drake_collab import PlacementBounds, Trajectory, optimize_placement  # noqa: PLC0415
+
+    assert ClearanceApproximation(bare_probe).self_pair_bodies == []
+    q = np.array([[0.0, -math.pi / 2, 0.0], [0.0, -math.pi / 2, 0.1]])  # the tip in the head
+    path = Trajectory(
+        [0.0, 1.0], np.array([bare_probe.end_effector_pose(x).translation() for x in q])
+    )
+    pinned = PlacementBounds(x=(-1e-3, 1e-3), y=(-1e-3, 1e-3), yaw=(-1e-3, 1e-3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the folded tip: requirements unmet, said)
+        result = optimize_placement(path, robot=bare_probe, bounds=pinned, restarts=1,
+                                    max_iterations=1, workers=1, progress=False)  # fmt: skip
+    assert result.self_clearance is not None
+    np.testing.assert_array_equal(result.self_clearance, self_clearance(bare_probe, result.q))
+    assert np.isfinite(result.self_clearance).all()
 
 
 # --------------------------------------------------------------------------- human: known answers

@@ -142,8 +142,8 @@ def test_a_perturbed_start_is_brought_onto_a_path_that_meets_every_constraint(pr
     assert answer.solved
     steps = np.abs(np.diff(answer.q, axis=0))
     assert steps.max() <= STEP - STEP_SLACK + 1e-6
-    assert np.all(answer.q >= iiwa.lower_limits - 1e-9)
-    assert np.all(answer.q <= iiwa.upper_limits + 1e-9)
+    # Inside the limits exactly (B*'s referee allows 1e-9; SNOPT's bounds hold to 1e-6).
+    assert np.all(answer.q >= iiwa.lower_limits) and np.all(answer.q <= iiwa.upper_limits)
     # Reach, by Drake's forward kinematics (not the program's chain).
     placed = cost.placed(Placement.from_array(answer.theta)).robot
     for k, qk in enumerate(answer.q):
@@ -202,6 +202,32 @@ def test_a_repaired_answer_reruns_exactly_from_its_scenario(repaired, iiwa):
     again = optimize_placement(path, robot=iiwa, scenario=on.scenario, **quick)
     assert again.theta == on.theta
     np.testing.assert_array_equal(again.q, on.q)
+
+
+def test_an_answer_drakes_exact_distances_find_met_is_kept_and_its_record_mended(
+    problem, monkeypatch
+):
+    from drake_collab.search import path_program  # noqa: PLC0415
+    from drake_collab.search.answer import Found  # noqa: PLC0415
+
+    q_true, _, scenario, cost, program = problem
+    final = path_program.measured_at(cost, Placement(), q_true)
+    exact = path_program._requirements(cost, Placement(), final, scenario.requirements,
+                                       program.exact)  # fmt: skip
+    assert exact.levels_met >= 3  # the generating path, by Drake: reach, safety, joints
+    found = Found(runs=[], best=0, theta=Placement(), finals=[final], margin_relaxed=False,
+                  evaluations=0, frame_solves=0, wall_time=1.0, workers=1,
+                  exists={"self-collision": False})  # fmt: skip
+
+    class ShortCapsules:  # what the capsules say where they run short of the links
+        levels_met = 1
+
+    monkeypatch.setattr(path_program, "requirements_at", lambda *args: ShortCapsules())
+    kept, record = repair_with_path_program(cost, scenario, program.bounds, found)
+    assert record is not None and record["starts"] == 0 and record["won"] is None
+    assert kept.theta == found.theta and kept.finals == found.finals
+    assert kept.exists["self-collision"] is True  # met, with every level above it
+    assert kept.wall_time >= found.wall_time
 
 
 def test_a_demonstration_is_never_repaired_by_the_program(iiwa):

@@ -312,14 +312,14 @@ def test_self_collision_is_refused_where_the_placement_can_avoid_it_and_said_whe
     from drake_collab.drake.clearance import self_clearance
 
     qs, path = _folded_path(iiwa)
-    assert self_clearance(iiwa, qs).max() < -0.05  # the recorded solution folds the arm
+    searched = ClearanceApproximation(iiwa).self_pair_bodies  # the pairs reported
+    assert self_clearance(iiwa, qs, pairs=searched).max() < -0.05  # the solution folds the arm
     options = dict(restarts=2, max_iterations=25, workers=1, progress=False, seed=0,
                    cell=Cell(floor_obstacle=False))  # fmt: skip
     free = optimize_placement(path, robot=iiwa, **options)
     assert free.requirements["reach"].met and free.requirements["self-collision"].met
     assert free.self_clearance is not None and free.self_clearance.min() >= 0.0
     # Reported on the pairs the search keeps clear (three or more joints apart).
-    searched = ClearanceApproximation(iiwa).self_pair_bodies
     np.testing.assert_array_equal(free.self_clearance, self_clearance(iiwa, free.q, pairs=searched))
     # Pinned at the recorded base placement, only folded solutions reach the path: reach
     # comes first, and the self-collision is reported, by Drake's exact check.

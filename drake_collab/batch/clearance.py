@@ -967,13 +967,16 @@ class ClearanceApproximation:
 
     @property
     def self_pair_bodies(self) -> list[tuple[str, str]]:
-        """:attr:`self_pairs` by the names of their links' bodies (a body with several
-        capsules once per pair), in the order of :attr:`self_pairs`' first capsules."""
+        """The body pairs of :attr:`self_pairs`, by name, each once (either order), in
+        the order of :attr:`self_pairs`. (A body pair counts whole where any of its
+        capsule pairs is checked.)"""
         names = self.capsules.body_names
         bodies: list[tuple[str, str]] = []
+        seen: set[frozenset[str]] = set()
         for a, b in self.self_pairs:
             pair = (names[int(a)], names[int(b)])
-            if pair not in bodies:
+            if frozenset(pair) not in seen:
+                seen.add(frozenset(pair))
                 bodies.append(pair)
         return bodies
 

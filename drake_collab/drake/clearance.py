@@ -411,7 +411,8 @@ def self_clearance(
             unfiltered pair.
 
     Returns:
-        (N,) [m], negative where two links penetrate; inf if every pair is filtered.
+        (N,) [m], negative where two links penetrate; inf if every pair is filtered
+        or none is named.
     """
     q = check_postures(robot, q)
     return _pairwise_minimum(robot, q, None, self_pairs=True, only=pairs).self

@@ -26,7 +26,8 @@ class RunMetadata(Mapping[str, Any]):
         sweep: for a result of a sweep: its record (the job, the inputs' hash,
             the summary row; written and read by :mod:`drake_collab.sweep.records`).
         path_program: for a tool path whose search answer missed reach, safety or
-            the joints: the repair program's record (``starts`` tried, the one that
+            the joints: the repair program's record (``starts`` tried, 0 where
+            Drake's exact distances found those levels met already, the one that
             ``won``, None if none did, its ``seconds``;
             :mod:`drake_collab.search.path_program`).
 

@@ -99,8 +99,10 @@ class PlacementResult:
             the nearest component of the workspace model: ≤ 2 is inside the 2σ
             ellipse, where humans work (NaN: the model has no components).
         self_clearance: (N,) smallest signed distance [m] between the arm's own
-            links (Drake's SceneGraph, its collision filters applied, on the pairs
-            the search keeps clear: links three or more joints apart), or None.
+            links (Drake's SceneGraph, its collision filters applied), on the pairs
+            the search keeps clear (``ClearanceApproximation.self_pair_bodies``:
+            links three or more joints apart, less those its capsules overlap at
+            rest, at zero or always; every unfiltered pair where it keeps none), or None.
         requirements: every requirement, in the stated order, as the answer meets
             it (:class:`~drake_collab.requirements.Requirements`; default: measured
             from the fields above with the scenario's thresholds).

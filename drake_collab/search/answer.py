@@ -211,11 +211,12 @@ def _exact_clearances(
     if robot.scene_graph is None:
         return out
     if scenario.clearance.self_collision:
-        # The pairs the search keeps clear (links three or more joints apart, as B*;
-        # none the approximation always overlaps); every unfiltered pair without one.
+        # On the pairs the search keeps clear (ClearanceApproximation.self_pair_bodies:
+        # links three or more joints apart, as B*); where the search checks none, on
+        # every pair Drake's filters leave (measured, not taken as met).
         model = cost.clearance_model
         pairs = None if model is None else model.self_pair_bodies
-        out["self_clearance"] = self_clearance(robot, q, pairs=pairs)
+        out["self_clearance"] = self_clearance(robot, q, pairs=pairs or None)
     if with_cell is not None:
         try:
             out["clearance"] = cell_clearance(with_cell, q)

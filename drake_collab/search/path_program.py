@@ -387,8 +387,9 @@ def repair_with_path_program(
     most :data:`MAX_FRAMES` frames (robot-only tasks: the partner moves with θ, which
     the program does not model). A repaired answer's joint path is the program's, not
     the IK's function of θ: the result's metadata (``path_program``) says so. Returns the answer
-    and the record of the program's work (None: not run): starts tried, the one that
-    won (None: none), seconds.
+    and the record of the program's work (None: not run): starts tried (0: Drake's
+    exact distances found the answer meeting those levels already, where the capsules
+    did not), the one that won (None: none), seconds.
     """
     config = scenario.requirements
     count = config.path_starts
@@ -402,11 +403,12 @@ def repair_with_path_program(
     # Both answers judged alike: by the exact clearances where the program uses them.
     current = _requirements(cost, found.theta, found.finals[0], config, program.exact)
     if current.levels_met >= held:
-        # The capsules run short where Drake's exact distances are clear: nothing to mend.
+        # The capsules ran short where Drake's exact distances are clear: nothing to
+        # mend, but the search's record of what exists was made with the capsules.
         seconds = time.perf_counter() - started
-        return replace(found, wall_time=found.wall_time + seconds), {
-            "starts": 0, "won": None, "seconds": round(seconds, 3),
-        }  # fmt: skip
+        kept = replace(found, wall_time=found.wall_time + seconds,
+                       exists=_exists(found, current, held))  # fmt: skip
+        return kept, {"starts": 0, "won": None, "seconds": round(seconds, 3)}
     best_key = current.key()
     won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
     tried = 0
@@ -436,11 +438,18 @@ def repair_with_path_program(
     if won is None:
         return found, record
     _, theta, final, measured = won
+    # (The program keeps the full joint margin: nothing was relaxed.)
+    repaired = replace(found, theta=theta, finals=[final], exists=_exists(found, measured, held),
+                       margin_relaxed=False)  # fmt: skip
+    return repaired, record
+
+
+def _exists(found: Found, measured: Requirements, held: int) -> dict[str, bool | None]:
+    """The search's record of which requirements some placement meets, with those the
+    answer ``measured`` meets with every higher level met too (as the constrained search
+    records it), up to the levels the program holds and the one below them."""
     exists = dict(found.exists)
     for r in measured:
-        # Met with every higher level met too (as the constrained search records it).
         if r.met and r.level <= min(held, measured.levels_met + 1):
             exists[r.name] = True
-    # (The program keeps the full joint margin: nothing was relaxed.)
-    repaired = replace(found, theta=theta, finals=[final], exists=exists, margin_relaxed=False)
-    return repaired, record
+    return exists
