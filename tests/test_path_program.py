@@ -242,6 +242,13 @@ def test_a_demonstration_is_never_repaired_by_the_program(iiwa):
     assert found is sentinel and record is None
 
 
+def test_a_shorter_path_gets_more_starts_for_the_same_frames_solved():
+    from drake_collab.search.path_program import starts_for  # noqa: PLC0415
+
+    assert [starts_for(16, n) for n in (64, 128, 32, 8, 6, 1)] == [16, 16, 32, 128, 128, 128]
+    assert starts_for(0, 8) == 0  # no repair stays no repair
+
+
 def test_path_starts_is_checked():
     with pytest.raises(ConfigError, match=r"requirements.path_starts must be an integer >= 0"):
         RequirementsConfig(path_starts=-1).validate()

@@ -61,11 +61,16 @@ REACH_AIM = 0.95  # of the IK's tolerances (the answer is measured as it is, not
 # 2.5 % instead made the B* benchmark's 64-waypoint paths infeasible for a 6-DoF arm at
 # their own generating placement: their steps are drawn up to the bound.)
 STEP_SLACK = 1.0e-5
+# [m] over each clearance margin: SNOPT meets its constraints to ~1e-6, and the answer
+# is judged by Drake's exact distances (B*'s referee asks ≥ 5 cm, not 5 cm − 1 µm).
+CLEARANCE_SLACK = 1.0e-5
 SMOOTHNESS = 1.0e-3  # [1/rad²] weight of Σ‖Δq‖² among the feasible answers
 MAJOR_ITERATIONS = 100
 # Paths longer than this are not repaired: Drake hands one binding's evaluator the
 # derivatives of every variable, so a solve's work grows with N² (64 waypoints: 0.3–7 s).
 MAX_FRAMES = 128
+STARTS_FRAMES = 64  # a path this long gets requirements.path_starts starts, a shorter more
+MAX_STARTS_FACTOR = 8  # (a path out of reach tries every start: 128 of 8 frames, ~15 s)
 EXACT_REACH = 0.1  # [m] pairs this far beyond the margin are not measured (not near it)
 _UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
@@ -204,7 +209,7 @@ class PathProgram:
             pose += [self.rotation_bound] * 3
         lower = [-b for b in pose] + ([0.0] if self.R_D is not None else [])
         upper = pose + ([1.0 + 1e-9] if self.R_D is not None else [])
-        lower += [margin for _, margin in self.margins]
+        lower += [margin + CLEARANCE_SLACK for _, margin in self.margins]
         upper += [_UNBOUNDED] * len(self.margins)
         N = self.num_frames
         return np.tile(lower, N), np.tile(upper, N)
@@ -378,6 +383,15 @@ def _starts(
     return starts[:count]
 
 
+def starts_for(path_starts: int, num_frames: int) -> int:
+    """The starts the repair tries on a path of ``num_frames`` frames: ``path_starts``
+    for :data:`STARTS_FRAMES` frames or more, in proportion for fewer (the same frames
+    solved: a start's work grows with N; a short 6-DoF path's placements that hold
+    the step bound are few and far apart, and measured, 16 starts missed them where
+    35 found one), at most :data:`MAX_STARTS_FACTOR` times as many."""
+    return path_starts * min(MAX_STARTS_FACTOR, max(1, STARTS_FRAMES // max(num_frames, 1)))
+
+
 def repair_with_path_program(
     cost: PlacementCost, scenario: Scenario, bounds: PlacementBounds, found: Found
 ) -> tuple[Found, dict[str, object] | None]:
@@ -392,7 +406,7 @@ def repair_with_path_program(
     did not), the one that won (None: none), seconds.
     """
     config = scenario.requirements
-    count = config.path_starts
+    count = starts_for(config.path_starts, cost.num_frames)
     if count == 0 or cost.has_partner or cost.num_frames > MAX_FRAMES:
         return found, None
     held = len(PROGRAM_LEVELS)
