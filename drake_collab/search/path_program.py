@@ -70,7 +70,7 @@ MAJOR_ITERATIONS = 100
 # derivatives of every variable, so a solve's work grows with N² (64 waypoints: 0.3–7 s).
 MAX_FRAMES = 128
 STARTS_FRAMES = 64  # a path this long gets requirements.path_starts starts, a shorter more
-MAX_STARTS_FACTOR = 8  # (a path out of reach tries every start: 128 of 8 frames, ~15 s)
+MAX_STARTS_FACTOR = 8  # (a path out of reach tries every start: 8 frames, 128, ~25 s)
 EXACT_REACH = 0.1  # [m] pairs this far beyond the margin are not measured (not near it)
 _UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
