@@ -34,6 +34,7 @@ from drake_collab import (
 from drake_collab.cli.main import main
 from drake_collab.geometry.rotations import matrix_to_quaternion
 from drake_collab.io.tabular import load_trajectory_csv, save_trajectory_csv
+from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.robot_source import RobotSource
 
 FAST = dict(restarts=2, max_iterations=25, workers=1, progress=False)
@@ -141,6 +142,9 @@ def test_a_path_out_of_reach_is_said_so(iiwa):
     with pytest.warns(PlacementWarning, match="'reach'.*out of reach everywhere"):
         result = optimize_placement(far, robot=iiwa, bounds=bounds, **FAST)
     assert not result.reachable.any()
+    # No placement reaches it: the repair gets no extra starts for a short path.
+    record = result.metadata.get("path_program")
+    assert record is None or record["starts"] <= RequirementsConfig().path_starts
 
 
 def test_a_tool_path_with_a_workspace_model_is_refused(iiwa):
@@ -346,8 +350,6 @@ def _walk_path(robot, frames: int, step: float, seed: int) -> Trajectory:
 
 
 def test_a_joint_step_bound_is_a_requirement_met_where_the_path_allows_it(iiwa):
-    from drake_collab.schema.requirements import RequirementsConfig
-
     path = _walk_path(iiwa, 8, 0.15, seed=5)
     bound = 0.2
     requirements = RequirementsConfig(max_joint_step=bound)

@@ -406,7 +406,12 @@ def repair_with_path_program(
     did not), the one that won (None: none), seconds.
     """
     config = scenario.requirements
-    count = starts_for(config.path_starts, cost.num_frames)
+    count = config.path_starts
+    if found.exists.get("reach") is not False:
+        # More starts on a short path; not where the search found no placement that
+        # reaches every frame even with every other requirement dropped (measured: a
+        # 4-frame path out of reach took 32 s with 128 starts, 8.5 s before).
+        count = starts_for(count, cost.num_frames)
     if count == 0 or cost.has_partner or cost.num_frames > MAX_FRAMES:
         return found, None
     held = len(PROGRAM_LEVELS)
