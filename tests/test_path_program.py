@@ -230,6 +230,25 @@ def test_an_answer_drakes_exact_distances_find_met_is_kept_and_its_record_mended
     assert kept.wall_time >= found.wall_time
 
 
+def test_a_result_records_what_its_own_answer_meets_as_existing(problem, iiwa):
+    # The search judges its candidates by the batched IK and can record "no placement
+    # reaches every frame" where its answer, Drake's IK, does: the answer is one.
+    from drake_collab.search import path_program  # noqa: PLC0415
+    from drake_collab.search.answer import Found, take_result  # noqa: PLC0415
+
+    q_true, _, scenario, cost, _ = problem
+    final = path_program.measured_at(cost, Placement(), q_true)
+    found = Found(runs=[], best=0, theta=Placement(), finals=[final], margin_relaxed=False,
+                  evaluations=0, frame_solves=0, wall_time=1.0, workers=1,
+                  exists={"reach": False, "joint step": None})  # fmt: skip
+    result = take_result(cost, final, found, robot=iiwa, scenario=scenario, with_cell=None,
+                         metadata={})  # fmt: skip
+    reach = result.requirements["reach"]
+    assert reach.met and reach.exists is True
+    step = result.requirements["joint step"]
+    assert step.exists is (True if step.met and result.requirements.levels_met >= 2 else None)
+
+
 def test_a_demonstration_is_never_repaired_by_the_program(iiwa):
     demo = handover(duration=1.0, rate_hz=4.0, seed=0)
     model = HumanWorkspaceModel(n_components=1, random_state=0).fit(

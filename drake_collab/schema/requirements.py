@@ -58,7 +58,7 @@ class RequirementsConfig:
             first that meets more of them winning; 0: no such repair. That many for
             a path of 64 frames or more; a shorter path of N frames gets
             ``path_starts · min(8, ⌊64 / N⌋)`` (as many frames solved, each start
-            cheaper) unless the search found no placement reaching every frame.
+            cheaper) where the search's answer reaches every frame.
             A demonstration (with its partner) is never repaired so.
     """
 

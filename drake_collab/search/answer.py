@@ -146,8 +146,25 @@ def take_result(
     )
     result.requirements = _timing_by_retiming(result, robot)
     if found.exists:
-        result.requirements = result.requirements.with_exists(found.exists)
+        result.requirements = result.requirements.with_exists(
+            answer_exists(found.exists, result.requirements)
+        )
     return result
+
+
+def answer_exists(
+    exists: dict[str, bool | None], measured: Requirements, *, up_to: int | None = None
+) -> dict[str, bool | None]:
+    """The search's record of which requirements some placement meets, with every one
+    the answer ``measured`` meets with each higher level met too (the answer is such a
+    placement; the search's own record can miss it: it judges its candidates by the
+    batched IK, the answer is Drake's); ``up_to``: only requirements of that level or
+    higher."""
+    exists = dict(exists)
+    for r in measured:
+        if r.met and r.level <= measured.levels_met + 1 and (up_to is None or r.level <= up_to):
+            exists[r.name] = True
+    return exists
 
 
 def _timing_by_retiming(result: PlacementResult, robot: Robot) -> Requirements:

@@ -50,7 +50,7 @@ from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.requirements import LEVELS, Requirements, measure_requirements
 from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.scenario import Scenario
-from drake_collab.search.answer import Found, robot_with_cell
+from drake_collab.search.answer import Found, answer_exists, robot_with_cell
 from drake_collab.search.lexicographic import requirements_at, take_measurements
 
 __all__ = ["PathProgram", "ProgramAnswer", "repair_with_path_program"]
@@ -407,11 +407,6 @@ def repair_with_path_program(
     """
     config = scenario.requirements
     count = config.path_starts
-    if found.exists.get("reach") is not False:
-        # More starts on a short path; not where the search found no placement that
-        # reaches every frame even with every other requirement dropped (measured: a
-        # 4-frame path out of reach took 32 s with 128 starts, 8.5 s before).
-        count = starts_for(count, cost.num_frames)
     if count == 0 or cost.has_partner or cost.num_frames > MAX_FRAMES:
         return found, None
     held = len(PROGRAM_LEVELS)
@@ -428,6 +423,11 @@ def repair_with_path_program(
         kept = replace(found, wall_time=found.wall_time + seconds,
                        exists=_exists(found, current, held))  # fmt: skip
         return kept, {"starts": 0, "won": None, "seconds": round(seconds, 3)}
+    if current.levels_met >= 1:
+        # More starts on a short path whose answer reaches every frame; as many as
+        # asked where it does not (measured: a 4-frame path out of reach took 32 s with
+        # 128 starts, 8.5 s before the program).
+        count = starts_for(count, cost.num_frames)
     best_key = current.key()
     won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
     tried = 0
@@ -464,11 +464,5 @@ def repair_with_path_program(
 
 
 def _exists(found: Found, measured: Requirements, held: int) -> dict[str, bool | None]:
-    """The search's record of which requirements some placement meets, with those the
-    answer ``measured`` meets with every higher level met too (as the constrained search
-    records it), up to the levels the program holds and the one below them."""
-    exists = dict(found.exists)
-    for r in measured:
-        if r.met and r.level <= min(held, measured.levels_met + 1):
-            exists[r.name] = True
-    return exists
+    """:func:`~drake_collab.search.answer.answer_exists` for the levels the program holds."""
+    return answer_exists(found.exists, measured, up_to=held)
