@@ -38,6 +38,10 @@ from drake_collab.schema.requirements import RequirementsConfig
 from drake_collab.schema.robot_source import RobotSource
 
 FAST = dict(restarts=2, max_iterations=25, workers=1, progress=False)
+# Where a test is about how an unmet requirement is reported, not about the path program
+# that tries to mend it: a short path out of reach gets up to 8 · path_starts starts
+# (measured: 128 starts on the 2-frame floor path took 128 s of its 145 s).
+FEW_STARTS = RequirementsConfig(path_starts=2)
 ROBOTS_DIR = Path(
     os.environ.get("DRAKE_COLLAB_ROBOTS")
     or Path(__file__).resolve().parents[2] / "shared" / "robots"
@@ -171,7 +175,7 @@ def test_the_floor_is_a_requirement_that_can_fail(iiwa):
     down = np.tile([0.0, 1.0, 0.0, 0.0], (n, 1))
     low = Trajectory(np.arange(n) * 1.0, positions, down)
     bounds = PlacementBounds(x=(-0.3, 0.3), y=(-0.3, 0.3))
-    quick = {**FAST, "max_iterations": 10}
+    quick = {**FAST, "max_iterations": 10, "requirements": FEW_STARTS}
     with pytest.warns(PlacementWarning, match="'cell clearance' not met"):
         result = optimize_placement(low, robot=iiwa, bounds=bounds, **quick)
     records = {r.name: r for r in result.requirements}
@@ -330,7 +334,8 @@ def test_self_collision_is_refused_where_the_placement_can_avoid_it_and_said_whe
     pinned = PlacementBounds(x=(-0.01, 0.01), y=(-0.01, 0.01), yaw=(-0.01, 0.01))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        folded = optimize_placement(path, robot=iiwa, bounds=pinned, **options)
+        folded = optimize_placement(path, robot=iiwa, bounds=pinned, requirements=FEW_STARTS,
+                                    **options)  # fmt: skip
     record = folded.requirements["self-collision"]
     assert folded.requirements["reach"].met
     assert not record.met and record.achieved < 0 and record.exists is False
@@ -368,7 +373,7 @@ def test_a_joint_step_bound_the_path_cannot_meet_is_said_with_its_frames(iiwa):
     from drake_collab.schema.requirements import RequirementsConfig
 
     path = _walk_path(iiwa, 4, 0.15, seed=6)
-    tiny = RequirementsConfig(max_joint_step=0.01)
+    tiny = RequirementsConfig(max_joint_step=0.01, path_starts=FEW_STARTS.path_starts)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = optimize_placement(path, robot=iiwa, seed=0, restarts=1, max_iterations=10,
