@@ -7,14 +7,16 @@ rest posture). A solve succeeds when FK of its answer is within 1e-4 m and
 median ms per solve, ms per frame of ``solve_trajectory_ik`` on a 200-frame
 path, and a JSON line with the figures.
 
-The batched numpy solver (``drake_collab.batch``) runs the same protocol on
+The batched solver (``drake_collab.batch``) runs the same protocol on
 the same poses, all at once: soft IK with the default weights, stopping each
 frame once it is within 1e-4 m (norm) and 1e-3 rad, from the rest posture and
 then with up to 20 seeded random restarts for the frames that missed. Its
 success is checked by Drake's FK. It also reports µs per frame on the
 200-frame path (cold from the rest posture, and warm: the path moved by 1 cm
 and seeded with the first answers, as in a placement search) and the time of
-FK + Jacobian for 1000 postures.
+FK + Jacobian for 1000 postures. It runs twice, side by side: with its compiled
+Levenberg–Marquardt loop (the default) and with the numpy loop (the reference),
+and prints the ratios.
 
 Anchors (Beeson & Ames 2015): TRAC-IK 99.84 % at 0.31 ms (iiwa14),
 99.99 % at 0.27 ms (LWR 4+); KDL 37.64 % at 3.38 ms.
@@ -97,7 +99,7 @@ def _best_time(fn, repeats: int = 3) -> float:
     return best
 
 
-def trac_ik_protocol_batch(robot, samples: int, seed: int) -> dict:
+def trac_ik_protocol_batch(robot, samples: int, seed: int, compiled: bool = True) -> dict:
     """The TRAC-IK protocol for the batched solver, on the same poses as above."""
     chain = KinematicChain.from_robot(robot)
     rng = np.random.default_rng(seed)
@@ -110,7 +112,13 @@ def trac_ik_protocol_batch(robot, samples: int, seed: int) -> dict:
         for _ in range(3):  # best of 3: the machine's noise only ever adds
             start = time.perf_counter()
             result = solve_batch(
-                chain, p, R, config=BATCH, restarts=restarts, stop_at_tolerance=True
+                chain,
+                p,
+                R,
+                config=BATCH,
+                restarts=restarts,
+                stop_at_tolerance=True,
+                compiled=compiled,
             )
             seconds = min(seconds, time.perf_counter() - start)
         ok = [_reached(robot, result.q[k], targets[k]) for k in range(samples)]
@@ -121,7 +129,7 @@ def trac_ik_protocol_batch(robot, samples: int, seed: int) -> dict:
     return figures
 
 
-def trajectory_batch_us_per_frame(robot, frames: int = 200) -> dict:
+def trajectory_batch_us_per_frame(robot, frames: int = 200, compiled: bool = True) -> dict:
     """The same 200-frame path, batched: cold from the rest posture, and warm."""
     chain = KinematicChain.from_robot(robot)
     s = np.linspace(0.0, 1.0, frames)[:, None]
@@ -133,14 +141,18 @@ def trajectory_batch_us_per_frame(robot, frames: int = 200) -> dict:
     config = IkConfig(mode="soft")
     cold = []
     cold_s = _best_time(
-        lambda: cold.append(solve_trajectory_batch(chain, positions, quats, config=config))
+        lambda: cold.append(
+            solve_trajectory_batch(chain, positions, quats, config=config, compiled=compiled)
+        )
     )
     # A placement 1 cm away, seeded with these answers.
     moved = positions + np.array([0.01, 0.0, 0.0])
     warm = []
     warm_s = _best_time(
         lambda: warm.append(
-            solve_trajectory_batch(chain, moved, quats, q0=cold[-1].q, config=config)
+            solve_trajectory_batch(
+                chain, moved, quats, q0=cold[-1].q, config=config, compiled=compiled
+            )
         )
     )
     q = robot.random_positions(np.random.default_rng(0), 1000)
@@ -175,17 +187,32 @@ def main(argv=None) -> dict:
             f"mean {stats['mean_ms']:6.2f} ms  median {stats['median_ms']:6.2f} ms  "
             f"trajectory {stats['trajectory_ms_per_frame']:5.2f} ms/frame  (n={samples})"
         )
-        batch = trac_ik_protocol_batch(robot, samples, args.seed)
-        batch.update(trajectory_batch_us_per_frame(robot))
-        figures[f"{name}_batch"] = batch
+        # The batched solver with its compiled loop and with the numpy loop (the
+        # reference), side by side in this run.
+        for key, compiled in (("batch", True), ("batch_numpy", False)):
+            batch = trac_ik_protocol_batch(robot, samples, args.seed, compiled=compiled)
+            batch.update(trajectory_batch_us_per_frame(robot, compiled=compiled))
+            figures[f"{name}_{key}"] = batch
+            print(
+                f"{name:7s} {key:11s} success {100 * batch['single_seed_success_rate']:6.2f} % "
+                f"({batch['single_seed_mean_us']:5.0f} us/solve) from rest, "
+                f"{100 * batch['restarts_success_rate']:6.2f} % ({batch['restarts_mean_us']:5.0f} "
+                f"us/solve) with <= {BATCH_RESTARTS} restarts  trajectory "
+                f"{batch['trajectory_us_per_frame']:4.0f} us/frame cold, "
+                f"{batch['trajectory_warm_us_per_frame']:4.0f} warm  "
+                f"FK+J(1000) {batch['fk_jacobian_1000_ms']:.2f} ms"
+            )
+        fast, slow = figures[f"{name}_batch"], figures[f"{name}_batch_numpy"]
+        speedup = {
+            key: slow[key] / fast[key]
+            for key in ("single_seed_mean_us", "trajectory_us_per_frame",
+                        "trajectory_warm_us_per_frame")
+        }  # fmt: skip
+        figures[f"{name}_compiled_speedup"] = speedup
         print(
-            f"{name:7s} batch_ik  success {100 * batch['single_seed_success_rate']:6.2f} % "
-            f"({batch['single_seed_mean_us']:5.0f} us/solve) from rest, "
-            f"{100 * batch['restarts_success_rate']:6.2f} % ({batch['restarts_mean_us']:5.0f} "
-            f"us/solve) with <= {BATCH_RESTARTS} restarts  trajectory "
-            f"{batch['trajectory_us_per_frame']:4.0f} us/frame cold, "
-            f"{batch['trajectory_warm_us_per_frame']:4.0f} warm  "
-            f"FK+J(1000) {batch['fk_jacobian_1000_ms']:.2f} ms"
+            f"{name:7s} compiled loop: {speedup['single_seed_mean_us']:.1f}x per solve, "
+            f"{speedup['trajectory_us_per_frame']:.1f}x cold path, "
+            f"{speedup['trajectory_warm_us_per_frame']:.1f}x warm path"
         )
     print(json.dumps({"benchmark": "ik", **figures}))
     return figures

@@ -1,4 +1,4 @@
-"""Batched, vectorised soft inverse kinematics: many frames at once, in numpy.
+"""Batched soft inverse kinematics: many frames at once (numpy, and a compiled loop).
 
 The placement cost solves soft IK of the arm over hundreds of frames for many
 candidate placements; one Drake ``InverseKinematics`` program per frame costs
@@ -31,7 +31,10 @@ Modules, one concept each:
   prismatic joints, any axes, any fixed offsets) from the robot's
   ``MultibodyPlant``; batched forward kinematics and Jacobians.
 * ``objective``: f, its gradient and its (Gauss–Newton and exact) Hessian.
-* ``levenberg_marquardt``: the projected LM loop, damping, the linear solves.
+* ``levenberg_marquardt``: the projected LM loop, damping, the linear solves, in
+  numpy over the frames (the reference).
+* ``compiled``: the same loop compiled with numba, one frame after another (the
+  one the solvers use: numpy's per-call overhead was its cost at tens of frames).
 * ``solve``: :func:`solve_batch` (B independent frames, random restarts) and
   :func:`solve_trajectory_batch` (a path as positions + (w, x, y, z)
   quaternions, like :func:`drake_collab.solve_trajectory_ik`); :class:`BatchIkResult`.

@@ -2,7 +2,8 @@
 
 Each frame keeps its own damping and stopping test, so frames converge
 independently while every step is a fixed number of numpy operations over
-the frames still running. All arrays are batch-last.
+the frames still running. All arrays are batch-last. The solvers run the same
+loop compiled (:mod:`drake_collab.batch.compiled`); this one is the reference.
 """
 
 from __future__ import annotations
@@ -10,19 +11,15 @@ from __future__ import annotations
 import numpy as np
 
 from drake_collab.batch.chain import KinematicChain
+from drake_collab.batch.compiled import (  # (its constants: one definition for both loops)
+    _ACCEPT_RATIO,
+    _DAMPING_MAX,
+    _DAMPING_MIN,
+    _NOISE,
+    levenberg_marquardt_compiled,
+)
 from drake_collab.batch.objective import _evaluate, _Weights
 
-# Levenberg–Marquardt damping bounds [objective / rad²]. The floor sits far
-# below the rest-posture weight (1e-4 by default), the only curvature along the
-# redundant arm's self-motion, so damping never slows that direction down once
-# the solver is close; the ceiling means "no descent step exists" (stalled).
-_DAMPING_MIN = 1e-12
-_DAMPING_MAX = 1e10
-# A step is accepted when it achieves this fraction of the predicted decrease.
-_ACCEPT_RATIO = 1e-4
-# Relative size below which a predicted decrease is rounding noise: the frame
-# sits at a minimum to machine precision.
-_NOISE = 64 * np.finfo(float).eps
 # Batch size up to which LAPACK's per-matrix loop beats the written-out solve.
 _LAPACK_MAX_FRAMES = 128
 
@@ -85,6 +82,36 @@ def _levenberg_marquardt(
     max_step: float | None,
     hessian: str,
     stop_tolerances: tuple[float, float] | None = None,
+    *,
+    compiled: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The loop of :func:`_levenberg_marquardt_numpy`, compiled (default: the same
+    steps frame by frame, :mod:`drake_collab.batch.compiled`) or in numpy (the
+    reference)."""
+    if not compiled:
+        return _levenberg_marquardt_numpy(
+            chain, p_t, R_t, q, q_rest, w, max_iterations, tolerance, damping, max_step,
+            hessian, stop_tolerances,
+        )  # fmt: skip
+    return levenberg_marquardt_compiled(
+        chain, p_t, R_t, q, q_rest, (w.position, w.orientation, w.rest), max_iterations,
+        tolerance, damping, max_step, hessian, stop_tolerances,
+    )  # fmt: skip
+
+
+def _levenberg_marquardt_numpy(
+    chain: KinematicChain,
+    p_t: np.ndarray,
+    R_t: np.ndarray | None,
+    q: np.ndarray,
+    q_rest: np.ndarray,
+    w: _Weights,
+    max_iterations: int,
+    tolerance: float,
+    damping: float,
+    max_step: float | None,
+    hessian: str,
+    stop_tolerances: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Projected, damped Newton (Levenberg–Marquardt) over the frames still running.
 
@@ -133,7 +160,9 @@ def _levenberg_marquardt(
             break
         # While every frame runs, views instead of gathered copies.
         sel = slice(None) if idx.size == B else idx
-        qa, ga, la, fa = q[:, sel], g[:, sel], lam[sel], f[sel]
+        # (fa a copy: with every frame running, f[sel] is a view, and the hybrid
+        # switch below must compare with f before the step, not after.)
+        qa, ga, la, fa = q[:, sel], g[:, sel], lam[sel], f[sel].copy()
         use_newton = newton[sel]
         if use_newton.any():
             Ha = np.where(use_newton, H[:, :, sel] + S[:, :, sel], H[:, :, sel])

@@ -111,6 +111,7 @@ def solve_batch(
     stop_at_tolerance: bool = False,
     hessian: str = "hybrid",
     sensitivities: bool = False,
+    compiled: bool = True,
 ) -> BatchIkResult:
     """Soft IK of B independent frames at once (Drake's soft-IK objective).
 
@@ -147,10 +148,13 @@ def solve_batch(
             minimum; the answer then sits near, not at, the soft optimum.
         hessian: ``"hybrid"`` (default: Gauss–Newton while it makes fast
             progress, exact Newton once it does not), ``"exact"`` or
-            ``"gauss-newton"``; see :func:`_levenberg_marquardt`.
+            ``"gauss-newton"``; see :func:`_levenberg_marquardt_numpy`.
         sensitivities: also fill ``dq_dp``, ``dq_domega`` and ``jacobian`` of
             the result (:func:`ik_sensitivities` at the answers; exact Hessian
             whatever ``hessian`` is). Meaningful only for converged frames.
+        compiled: the Levenberg–Marquardt loop compiled (default,
+            :mod:`drake_collab.batch.compiled`) or in numpy (the reference it is
+            tested against: the same answers to rounding, 10–40× slower).
 
     Returns:
         :class:`BatchIkResult`, errors measured by forward kinematics.
@@ -193,6 +197,7 @@ def solve_batch(
         max_step,
         hessian,
         stop,
+        compiled=compiled,
     )
     used = np.zeros(B, dtype=int)
     reached = _reached(chain, q, p_T, R_T, config) if restarts else None
@@ -222,6 +227,7 @@ def solve_batch(
             max_step,
             hessian,
             stop,
+            compiled=compiled,
         )
         ok_new = _reached(chain, q_new, p_T[:, rows], R_sub, config)
         # Each frame's best try: reached first, then the lowest objective.
