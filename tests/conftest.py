@@ -66,14 +66,22 @@ def lwr():
 def client():
     """A 2-worker Dask ``LocalCluster`` (processes, one thread each), one per test module."""
     distributed = pytest.importorskip("distributed", reason="the sweep needs dask[distributed]")
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
-    dask_client = distributed.Client(cluster, set_as_default=False)
-    yield dask_client
-    dask_client.close()
-    cluster.close()
+    import dask  # noqa: PLC0415 - with distributed, which the skip above checks
+
+    # A LocalCluster closes for good the nanny of a worker that has not re-registered
+    # within `lost-worker-timeout` (15 s) of its removal. The module restarts and kills
+    # workers mid-job on 2 loaded cores, where a restart (4 s to kill the busy worker,
+    # then a fresh process) took longer: measured, one nanny closed in two of two runs
+    # of this module in a fresh clone; with 60 s, it passed.
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "60s"}):
+        cluster = distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.CRITICAL,
+        )
+        dask_client = distributed.Client(cluster, set_as_default=False)
+        yield dask_client
+        dask_client.close()
+        cluster.close()
