@@ -8,7 +8,8 @@ from test_batch_ik import _iiwa_on_a_rail
 
 from drake_collab import IkConfig
 from drake_collab.batch import KinematicChain
-from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt
+from drake_collab.batch.compiled import levenberg_marquardt_compiled
+from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt_numpy
 from drake_collab.batch.objective import _Weights
 
 WEIGHTS = _Weights.from_config(IkConfig(mode="soft"))
@@ -34,7 +35,7 @@ def _problem(chain: KinematicChain, frames: int, seed: int):
 
 def _both(chain, p, R, q0, rest, hessian, stop, max_step=0.3, iterations=100):
     args = (chain, p, R, q0, rest, WEIGHTS, iterations, 1e-9, 1e-6, max_step, hessian, stop)
-    return (_levenberg_marquardt(*args, compiled=False), _levenberg_marquardt(*args, compiled=True))
+    return _levenberg_marquardt_numpy(*args), levenberg_marquardt_compiled(*args)
 
 
 @pytest.mark.parametrize("hessian", ["hybrid", "exact", "gauss-newton"])
@@ -115,13 +116,11 @@ def test_a_frame_gets_the_same_answer_alone_as_in_a_batch(iiwa, compiled):
     chain = KinematicChain.from_robot(iiwa)
     p, R, q0, rest = _problem(chain, 16, seed=5)
     args = (WEIGHTS, 100, 1e-9, 1e-6, 0.3, "hybrid", None)
-    q_all, f_all, it_all, _ = _levenberg_marquardt(chain, p, None, q0, rest, *args,
-                                                   compiled=compiled)  # fmt: skip
+    loop = levenberg_marquardt_compiled if compiled else _levenberg_marquardt_numpy
+    q_all, f_all, it_all, _ = loop(chain, p, None, q0, rest, *args)
     for k in range(16):
         one = slice(k, k + 1)
-        q_k, f_k, it_k, _ = _levenberg_marquardt(
-            chain, p[:, one], None, q0[:, one], rest[:, one], *args, compiled=compiled
-        )
+        q_k, f_k, it_k, _ = loop(chain, p[:, one], None, q0[:, one], rest[:, one], *args)
         assert it_k[0] == it_all[k]
         if compiled:  # one frame at a time: the very same operations
             np.testing.assert_array_equal(q_k[:, 0], q_all[:, k])
@@ -163,11 +162,10 @@ def test_every_call_runs_the_one_specialisation_the_warm_up_compiles(iiwa):
 
 def test_the_compiled_loop_refuses_what_it_cannot_solve(iiwa):
     from drake_collab import InvalidInputError  # noqa: PLC0415
-    from drake_collab.batch.compiled import levenberg_marquardt_compiled  # noqa: PLC0415
 
     chain = KinematicChain.from_robot(iiwa)
     p, R, q0, rest = _problem(chain, 4, seed=9)
-    weights = (1.0, 1.0, 1e-4)
+    weights = WEIGHTS
     with pytest.raises(InvalidInputError, match=r"p_t \(3, 4\).*got \(3, 3\)"):
         levenberg_marquardt_compiled(chain, p[:, :3], R, q0, rest, weights, 5, 1e-9, 1e-6,
                                      0.3, "hybrid")  # fmt: skip

@@ -24,6 +24,7 @@ import numpy.typing as npt
 from numba import njit
 
 from drake_collab.batch.chain import KinematicChain
+from drake_collab.batch.objective import _Weights
 from drake_collab.exceptions import InvalidInputError
 
 __all__ = ["HESSIAN_MODES", "levenberg_marquardt_compiled", "warm_up"]
@@ -339,7 +340,7 @@ def levenberg_marquardt_compiled(
     R_t: np.ndarray | None,
     q: np.ndarray,
     q_rest: np.ndarray,
-    weights: tuple[float, float, float],
+    w: _Weights,
     max_iterations: int,
     tolerance: float,
     damping: float,
@@ -347,13 +348,13 @@ def levenberg_marquardt_compiled(
     hessian: str,
     stop_tolerances: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The compiled loop, with the numpy loop's arguments, batch-last.
+    """The compiled loop, with the numpy loop's arguments (its drop-in), batch-last.
 
     Args:
         chain: the robot's chain.
         p_t: (3, B) target positions [m]; R_t: (3, 3, B) target rotations, or None.
         q: (n, B) start postures; q_rest: (n, B) regulariser postures [rad or m].
-        weights: (w_p [1/m²], w_o, w_r [1/rad²]) of the soft-IK objective.
+        w: the soft-IK objective's weights (w_p [1/m²], w_o, w_r [1/rad²]).
         max_iterations: per frame.
         tolerance: a step below this [rad or m] (nearly undamped) means converged.
         damping: initial λ [objective / rad²].
@@ -388,10 +389,10 @@ def levenberg_marquardt_compiled(
     settings = (int(max_iterations), float(tolerance), float(damping),
                 0.0 if max_step is None else float(max_step), HESSIAN_MODES[hessian],
                 stop_tolerances is not None, float(tol_p), float(tol_a))  # fmt: skip
-    w = (float(weights[0]), float(weights[1]), float(weights[2]))
+    weights = (float(w.position), float(w.orientation), float(w.rest))
     q_out, f, iterations, converged = _solve_frames(
         kinematics, _arg(chain.revolute, np.bool_), _arg(p_t), R, R_t is not None, _arg(q),
-        _arg(q_rest), w, settings,
+        _arg(q_rest), weights, settings,
     )  # fmt: skip
     return q_out, f, iterations, converged
 
@@ -406,6 +407,7 @@ def warm_up() -> None:
         R_links=[np.eye(3)], p_links=[[0.1, 0.0, 0.0]], lower_limits=[-1.0],
         upper_limits=[1.0], rest_posture=[0.0],
     )  # fmt: skip
-    levenberg_marquardt_compiled(one, np.array([[0.1], [0.0], [0.0]]), np.eye(3)[..., None],
-                                 np.zeros((1, 1)), np.zeros((1, 1)), (1.0, 1.0, 1e-4), 1, 1e-9,
-                                 1e-6, 0.3, "hybrid", None)  # fmt: skip
+    target, start = np.array([[0.1], [0.0], [0.0]]), np.zeros((1, 1))
+    weights = _Weights(1.0, 1.0, 1e-4)
+    levenberg_marquardt_compiled(one, target, np.eye(3)[..., None], start, start, weights, 1,
+                                 1e-9, 1e-6, 0.3, "hybrid")  # fmt: skip

@@ -16,7 +16,6 @@ from drake_collab.batch.compiled import (  # (its constants: one definition for 
     _DAMPING_MAX,
     _DAMPING_MIN,
     _NOISE,
-    levenberg_marquardt_compiled,
 )
 from drake_collab.batch.objective import _evaluate, _Weights
 
@@ -67,36 +66,6 @@ def _solve_damped(Hs: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray
     except np.linalg.LinAlgError:
         return _cholesky_solve(Hs, b)
     return x, np.ones(b.shape[1], dtype=bool)
-
-
-def _levenberg_marquardt(
-    chain: KinematicChain,
-    p_t: np.ndarray,
-    R_t: np.ndarray | None,
-    q: np.ndarray,
-    q_rest: np.ndarray,
-    w: _Weights,
-    max_iterations: int,
-    tolerance: float,
-    damping: float,
-    max_step: float | None,
-    hessian: str,
-    stop_tolerances: tuple[float, float] | None = None,
-    *,
-    compiled: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The loop of :func:`_levenberg_marquardt_numpy`, compiled (default: the same
-    steps frame by frame, :mod:`drake_collab.batch.compiled`) or in numpy (the
-    reference)."""
-    if not compiled:
-        return _levenberg_marquardt_numpy(
-            chain, p_t, R_t, q, q_rest, w, max_iterations, tolerance, damping, max_step,
-            hessian, stop_tolerances,
-        )  # fmt: skip
-    return levenberg_marquardt_compiled(
-        chain, p_t, R_t, q, q_rest, (w.position, w.orientation, w.rest), max_iterations,
-        tolerance, damping, max_step, hessian, stop_tolerances,
-    )  # fmt: skip
 
 
 def _levenberg_marquardt_numpy(

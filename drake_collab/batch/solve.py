@@ -11,7 +11,8 @@ import numpy.typing as npt
 
 from drake_collab.batch._checks import as_batch, check_targets
 from drake_collab.batch.chain import KinematicChain
-from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt
+from drake_collab.batch.compiled import levenberg_marquardt_compiled
+from drake_collab.batch.levenberg_marquardt import _levenberg_marquardt_numpy
 from drake_collab.batch.objective import _rotation_angles, _Weights
 from drake_collab.batch.sensitivities import (
     _sensitivities,
@@ -184,7 +185,8 @@ def solve_batch(
     # With a zero orientation weight the orientation is measured, not optimised.
     R_obj = None if config.orientation_weight == 0 else R_T
 
-    q, f, iterations, converged = _levenberg_marquardt(
+    loop = levenberg_marquardt_compiled if compiled else _levenberg_marquardt_numpy
+    q, f, iterations, converged = loop(
         chain,
         p_T,
         R_obj,
@@ -197,7 +199,6 @@ def solve_batch(
         max_step,
         hessian,
         stop,
-        compiled=compiled,
     )
     used = np.zeros(B, dtype=int)
     reached = _reached(chain, q, p_T, R_T, config) if restarts else None
@@ -214,7 +215,7 @@ def solve_batch(
         rows = np.repeat(idx, k)
         seeds = rng.uniform(lo, hi, size=(rows.size, n)).T
         R_sub = None if R_T is None else R_T[..., rows]
-        q_new, f_new, it_new, conv_new = _levenberg_marquardt(
+        q_new, f_new, it_new, conv_new = loop(
             chain,
             p_T[:, rows],
             None if R_obj is None else R_sub,
@@ -227,7 +228,6 @@ def solve_batch(
             max_step,
             hessian,
             stop,
-            compiled=compiled,
         )
         ok_new = _reached(chain, q_new, p_T[:, rows], R_sub, config)
         # Each frame's best try: reached first, then the lowest objective.
