@@ -141,3 +141,24 @@ def test_bad_user_terms_are_refused_by_name(iiwa):
         PlacementCost(iiwa, demo, model, terms=[PullTowards((0, 0), 1.0, name="two words")])
     with pytest.raises(InvalidInputError, match="sequence of CostTerm"):
         PlacementCost(iiwa, demo, model, terms=PullTowards((0, 0), 1.0))  # type: ignore[arg-type]
+
+
+def test_the_orientation_terms_rotation_vectors_are_scipys():
+    # log(R_reached R_targetᵀ) from the quaternions, whatever their signs, near no
+    # rotation and near a half turn as well as in general.
+    from scipy.spatial.transform import Rotation  # noqa: PLC0415
+
+    from drake_collab.cost.builtin import _rotation_vectors  # noqa: PLC0415
+
+    rng = np.random.default_rng(12)
+    target = Rotation.random(60, random_state=13)
+    turns = np.concatenate([
+        rng.normal(size=(20, 3)),
+        1e-10 * rng.normal(size=(10, 3)),
+        np.zeros((2, 3)),
+        (np.pi - 1e-7) * np.eye(3)[rng.integers(0, 3, 28)],
+    ])  # fmt: skip
+    reached = Rotation.from_rotvec(turns) * target
+    q_reached = reached.as_quat(scalar_first=True) * rng.choice([-1.0, 1.0], (60, 1))
+    got = _rotation_vectors(q_reached, target.as_quat(scalar_first=True))
+    np.testing.assert_allclose(got, (reached * target.inv()).as_rotvec(), rtol=0, atol=1e-12)

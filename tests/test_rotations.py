@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RotationMatrix
+from scipy.spatial.transform import Rotation
 
 import drake_collab
 from drake_collab import InvalidInputError
@@ -15,6 +16,7 @@ from drake_collab.geometry.rotations import (
     matrix_angle,
     matrix_to_quaternion,
     quaternion_angle,
+    quaternion_product,
     quaternion_to_matrix,
     rotation_angle,
     rz,
@@ -174,3 +176,38 @@ def test_wrap_angle_and_the_public_names():
     assert drake_collab.geometry.wrap_angle is wrap_angle
     assert drake_collab.geometry.rotation_angle is rotation_angle
     assert drake_collab.geometry.quaternion_angle is quaternion_angle
+
+
+def test_matrix_to_quaternion_picks_scipys_sign_near_every_formulas_edge():
+    # Shepperd's method picks one of four formulas per matrix; each must agree with
+    # scipy's (the sign included) where it is chosen: about x, y, z by nearly π (a
+    # diagonal entry the largest), near the identity (the trace), and in general.
+    rng = np.random.default_rng(4)
+    R = [Rotation.random(300, random_state=5).as_matrix(), np.eye(3)[None]]
+    for axis in np.eye(3):
+        for angle in (np.pi, np.pi - 1e-9, np.pi - 0.3, 1e-12):
+            R.append(
+                Rotation.from_rotvec(angle * (axis + 1e-3 * rng.normal(size=3))).as_matrix()[None]
+            )
+    R = np.concatenate(R)
+    np.testing.assert_allclose(
+        matrix_to_quaternion(R),
+        Rotation.from_matrix(R).as_quat(scalar_first=True),
+        rtol=0,
+        atol=1e-15,
+    )
+
+
+def test_quaternion_product_composes_rotations_as_matrices_do():
+    rng = np.random.default_rng(6)
+    a, b = _unit_quaternions(rng, (40,)), _unit_quaternions(rng, (40,))
+    np.testing.assert_allclose(
+        quaternion_to_matrix(quaternion_product(a, b)),
+        quaternion_to_matrix(a) @ quaternion_to_matrix(b), rtol=0, atol=1e-15,
+    )  # fmt: skip
+    # One rotation applied to a batch broadcasts; a zero quaternion is refused.
+    np.testing.assert_allclose(
+        quaternion_product(a[0], b), quaternion_product(np.tile(a[0], (40, 1)), b)
+    )
+    with pytest.raises(InvalidInputError, match="q_b is not a rotation"):
+        quaternion_product(a, np.zeros(4))

@@ -4,7 +4,8 @@ import pickle
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from scipy.spatial.transform import Rotation
 
 from drake_collab import InvalidInputError, Placement, Trajectory
@@ -230,6 +231,35 @@ def test_transformed_accepts_array_and_rigid_transform():
     np.testing.assert_allclose(by_array.quaternions, by_X.quaternions, atol=1e-12)
     # Heights only move by z_offset.
     np.testing.assert_allclose(by_array.positions[:, 2], traj.positions[:, 2] + 0.05)
+
+
+def test_transformed_composes_each_sample_as_drake_does():
+    # The transform's own quaternion product, pose by pose against Drake's
+    # RigidTransform products X · X_WB (a roll and a pitch too, not only yaw).
+    traj = Trajectory(
+        np.linspace(0.0, 1.0, 30),
+        np.random.default_rng(2).normal(size=(30, 3)),
+        Rotation.random(30, random_state=3).as_quat(scalar_first=True),
+    )
+    X = RigidTransform(RollPitchYaw(0.3, -1.1, 2.4), [0.2, -0.4, 0.9])
+    out = traj.transformed(X)
+    for n in range(30):
+        X_WB = RigidTransform(Quaternion(traj.quaternions[n]), traj.positions[n])
+        expected = X.multiply(X_WB)
+        np.testing.assert_allclose(out.positions[n], expected.translation(), atol=1e-15)
+        got = RotationMatrix(Quaternion(out.quaternions[n])).matrix()
+        np.testing.assert_allclose(got, expected.rotation().matrix(), atol=1e-15)
+    # The samples stay read-only, unit and sign-continuous; the times are the same.
+    assert not out.positions.flags.writeable and not out.quaternions.flags.writeable
+    np.testing.assert_allclose(np.linalg.norm(out.quaternions, axis=1), 1.0, rtol=0, atol=1e-15)
+    assert np.all(np.sum(out.quaternions[1:] * out.quaternions[:-1], axis=1) >= 0.0)
+    np.testing.assert_array_equal(out.times, traj.times)
+
+
+def test_a_transform_that_overflows_says_which_row():
+    traj = Trajectory([0.0, 1.0], [[0.0, 0.0, 0.0], [1.7e308, 1.7e308, 0.0]])
+    with pytest.raises(InvalidInputError, match="positions must be finite; row 1"):
+        traj.transformed(RigidTransform(RollPitchYaw(0.0, 0.0, 0.7), [0.0, 0.0, 0.0]))
 
 
 def test_smoothed_orientations_reduce_noise_and_keep_a_steady_turn():

@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from drake_collab.batch.chain import KinematicChain
+from drake_collab.batch.sensitivities import ik_sensitivities
 from drake_collab.batch.solve import BatchIkResult, solve_batch, solve_trajectory_batch
 from drake_collab.drake.ik import check_path
 from drake_collab.exceptions import InvalidInputError
@@ -75,9 +76,10 @@ def solve_path_batch(
 
     def solve(first: int, q0: np.ndarray, last: int | None = None) -> BatchIkResult:
         frames = slice(first, last)
+        # (The sensitivities once, at the final answers: a sweep replaces frames.)
         return solve_trajectory_batch(
             chain, positions[frames], None if quats is None else quats[frames], q0=q0,
-            config=config, neighbour_sweeps=0, sensitivities=sensitivities, **options,
+            config=config, neighbour_sweeps=0, **options,
         )  # fmt: skip
 
     def replace(frames: slice, retry: BatchIkResult) -> None:
@@ -110,4 +112,8 @@ def solve_path_batch(
             replace(slice(0, n), head)
             continue
         break  # the branch change is real: neither side can avoid it
+    if sensitivities:
+        R_targets = None if quats is None else quaternion_to_matrix(quats)
+        sens = ik_sensitivities(chain, result.q, positions, R_targets, config=config)
+        result.dq_dp, result.dq_domega, result.jacobian = sens.dq_dp, sens.dq_domega, sens.jacobian
     return result

@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from drake_collab.exceptions import GapTooLongError, InvalidInputError, shown
 from drake_collab.geometry.placement import Placement
-from drake_collab.geometry.rotations import rz
+from drake_collab.geometry.rotations import hamilton_product, rz
 
 __all__ = ["Trajectory"]
 
@@ -47,6 +47,13 @@ def _continuous_signs(q: np.ndarray) -> np.ndarray:
     dots = np.einsum("ij,ij->i", q[1:], q[:-1])
     flips = np.concatenate([[1.0], np.where(dots < 0.0, -1.0, 1.0)])
     return q * np.cumprod(flips)[:, None]
+
+
+def _unit_continuous(q: np.ndarray, norms: np.ndarray) -> np.ndarray:
+    """Quaternions q (N, 4) of row norms ``norms`` made unit and sign-continuous."""
+    # Leave already-unit rows alone so that rebuilding a Trajectory is bit-exact.
+    norms = np.where(np.abs(norms - 1.0) <= 1e-14, 1.0, norms)
+    return _continuous_signs(q / norms[:, None])
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,9 +121,7 @@ class Trajectory:
                     f"quaternion in row {_first_bad_row(bad)} has zero norm; "
                     "it does not describe a rotation"
                 )
-            # Leave already-unit rows alone so that rebuilding a Trajectory is bit-exact.
-            norms = np.where(np.abs(norms - 1.0) <= 1e-14, 1.0, norms)
-            q = _continuous_signs(q / norms[:, None])
+            q = _unit_continuous(q, norms)
             q.setflags(write=False)
         t.setflags(write=False)
         p.setflags(write=False)
@@ -347,17 +352,44 @@ class Trajectory:
         if isinstance(X, RigidTransform):
             R = np.asarray(X.rotation().matrix())
             t = np.asarray(X.translation(), dtype=float)
+            q_R = np.asarray(X.rotation().ToQuaternion().wxyz(), dtype=float)
         else:
             theta = Placement.coerce(X)
             R = rz(theta.yaw)
             t = np.array([theta.x, theta.y, 0.0])
+            q_R = np.array([np.cos(0.5 * theta.yaw), 0.0, 0.0, np.sin(0.5 * theta.yaw)])
         if not np.isfinite(z_offset):
             raise InvalidInputError(f"z_offset must be finite [m], got {shown(z_offset)}")
-        p = self.positions @ R.T + t + np.array([0.0, 0.0, float(z_offset)])
+        with np.errstate(over="ignore"):  # (an overflow is refused below, by row)
+            p = self.positions @ R.T + t + np.array([0.0, 0.0, float(z_offset)])
         q = None
         if self.quaternions is not None:
-            q = (Rotation.from_matrix(R) * self.rotations()).as_quat(scalar_first=True)
-        return Trajectory(self.times, p, q)
+            q = hamilton_product(q_R, self.quaternions)
+        return self._derived(p, q)
+
+    def _derived(self, positions: np.ndarray, quaternions: np.ndarray | None) -> Trajectory:
+        """A Trajectory at this one's times of samples computed from its own (a rigid
+        transform of them): the constructor's checks hold by construction, so only
+        finiteness (an overflow) is checked, and failing it, the constructor says where.
+        (Measured: the checks were a third of a 200-frame transform's time.)"""
+        finite = np.isfinite(positions).all() and (
+            quaternions is None or bool(np.isfinite(quaternions).all())
+        )
+        if not finite:
+            return Trajectory(self.times, positions, quaternions)
+        out = object.__new__(Trajectory)
+        p = np.array(positions, dtype=float)
+        p.setflags(write=False)
+        q = None
+        if quaternions is not None:
+            norms = np.sqrt(np.einsum("ij,ij->i", quaternions, quaternions))
+            q = _unit_continuous(quaternions, norms)
+            q.setflags(write=False)
+        # Frozen dataclass: set the fields as __post_init__ does (times stay shared, read-only).
+        object.__setattr__(out, "times", self.times)
+        object.__setattr__(out, "positions", p)
+        object.__setattr__(out, "quaternions", q)
+        return out
 
     def shifted(self, dt: float) -> Trajectory:
         """Return the same samples with every time moved by ``dt`` [s]."""
