@@ -380,6 +380,11 @@ DAMAGES = {
         r"JOINT outside every ROOT",
         _line("JOINT Hips"),
     ),
+    "a brace in a joint's name": (
+        lambda t: _damage(t, "JOINT RightHand", "JOINT } RightHand"),
+        r"JOINT '} RightHand': a joint's name holds no braces",
+        _line("JOINT } RightHand"),
+    ),
     "a channel twice": (
         lambda t: _damage(t, "CHANNELS 2 Zrotation Yrotation", "CHANNELS 2 Zrotation Zrotation"),
         r"CHANNELS: Zrotation twice in one joint",

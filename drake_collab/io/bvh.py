@@ -375,9 +375,12 @@ def _hierarchy(tokens: _Tokens) -> tuple[list[BvhJoint], int]:  # noqa: C901 (on
             if top is not None and top.name is None:
                 raise tokens.fail("a JOINT inside an End Site")
             line = tokens.line
-            name = " ".join(tokens.rest_of_line())
+            words = tokens.rest_of_line()
+            name = " ".join(words)
             if not name:
                 raise tokens.fail(f"{word} without a name")
+            if "}" in words:  # (the writer could not write it back: found by the fuzz test)
+                raise tokens.fail(f"{word} {name[:40]!r}: a joint's name holds no braces")
             if name in seen:
                 raise tokens.fail(f"a second joint named {name!r}")
             if top is not None:
