@@ -58,3 +58,41 @@ def test_the_undershoot_is_the_retimings_slowdown_over_the_estimate_where_only_i
     # Both meet it, or both fail (the search knows): nothing to referee.
     assert timing_undershoot(cost, theta, finals, bounded(1.01 * high)) is None
     assert timing_undershoot(cost, theta, finals, bounded(max(1.0, 0.99 * low))) is None
+
+
+def test_the_answers_record_reuses_the_referees_retiming_at_its_placement(iiwa, monkeypatch):
+    # The referee retimes the answer's own joint path at its own θ; the answer's timing
+    # record is that retiming (one Toppra run fewer), the same as a fresh one.
+    import drake_collab.results.placement_result as placement_result  # noqa: PLC0415
+    import drake_collab.search.referee as referee  # noqa: PLC0415
+    from drake_collab import optimize_placement  # noqa: PLC0415
+
+    calls = {"referee": 0, "record": 0}
+    original = placement_result.retime_placed
+
+    def counted(by):
+        def call(*args, **kwargs):
+            calls[by] += 1
+            return original(*args, **kwargs)
+
+        return call
+
+    monkeypatch.setattr(referee, "retime_placed", counted("referee"))
+    monkeypatch.setattr(placement_result, "retime_placed", counted("record"))
+    demo = synthetic.handover(seed=0).smoothed(0.1).resample(10.0)
+    cell = Cell.table_left()
+    model = HumanWorkspaceModel(random_state=0).fit(
+        synthetic.workspace_recording(cell, num_points=300, seed=0)
+    )
+    result = optimize_placement(demo, model, robot=iiwa, cell=cell, restarts=1, seed=0,
+                                max_iterations=10, keyframes=None, progress=False)  # fmt: skip
+    assert calls == {"referee": 1, "record": 0}  # the record took the referee's over
+    timing = result.requirements["timing"]
+    assert timing.achieved == pytest.approx(result.retime(robot=iiwa).slowdown, rel=0, abs=0)
+    # A θ or a q not the referee's own is not taken for it.
+    known = referee.Retimed(0, result.theta, result.q.copy(), result.retime(robot=iiwa))
+    assert known.is_for(0, result.theta, result.q)
+    assert not known.is_for(1, result.theta, result.q)
+    assert not known.is_for(0, Placement(result.theta.x + 1e-9, result.theta.y, result.theta.yaw),
+                            result.q)  # fmt: skip
+    assert not known.is_for(0, result.theta, result.q + 1e-12)

@@ -97,6 +97,30 @@ def test_one_query_array_and_its_list_give_the_same_density(fitted):
         fitted.density(np.array([0.4, np.nan]))
 
 
+def test_the_mahalanobis_distance_is_the_nearest_components_and_its_gradient_checks(fitted):
+    # Against the closed form per component (Σ⁻¹ by numpy), and central differences.
+    rng = np.random.default_rng(3)
+    pts = np.vstack([rng.uniform([0, -1], [1.5, 1], size=(100, 2)), fitted.means_[1]])
+    d, grad = fitted.mahalanobis_with_gradient(pts)
+    each = np.array([
+        np.sqrt(np.einsum("mi,ij,mj->m", pts - mu, np.linalg.inv(cov), pts - mu))
+        for mu, cov in zip(fitted.means_, fitted.covariances_, strict=True)
+    ])  # fmt: skip
+    np.testing.assert_allclose(d, each.min(axis=0), rtol=1e-12, atol=1e-12)
+    assert d[-1] == pytest.approx(0.0, abs=1e-12) and np.all(grad[-1] == 0.0)  # at a mean
+    h = 1e-6
+    for axis in range(2):
+        step = np.zeros(2)
+        step[axis] = h
+        numeric = (fitted.mahalanobis(pts[:-1] + step) - fitted.mahalanobis(pts[:-1] - step)) / (
+            2 * h
+        )
+        np.testing.assert_allclose(grad[:-1, axis], numeric, rtol=1e-5, atol=1e-6)
+    # A query so far away its distance overflows: infinitely far, no direction.
+    far_d, far_grad = fitted.mahalanobis_with_gradient(np.array([[1e200, -1e200]]))
+    assert far_d[0] == np.inf and np.all(far_grad == 0.0)
+
+
 def test_a_refit_model_forgets_its_old_components():
     # The factors of the covariances are kept between queries: a second fit must not
     # answer with the first fit's.

@@ -17,6 +17,7 @@ from drake_collab.drake.clearance import (
     human_clearance,
     self_clearance,
 )
+from drake_collab.drake.retime import Retiming
 from drake_collab.drake.robot import Robot, load_robot
 from drake_collab.exceptions import (
     DrakeCollabError,
@@ -30,6 +31,7 @@ from drake_collab.results.metadata import RunMetadata
 from drake_collab.results.placement_result import PlacementResult
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost
+from drake_collab.search.referee import Retimed
 from drake_collab.search.restarts import RestartRun
 
 # A frame Drake's polish moved farther than this [rad] in some joint from the path's
@@ -85,6 +87,8 @@ class Found:
     # Per requirement, whether the constrained search found a placement meeting it
     # with every higher one (None: not searched for); empty: not the constrained search.
     exists: dict[str, bool | None] = field(default_factory=dict)
+    # The timing referee's retimings (the answer's record reuses the one at its θ and q).
+    retimed: list[Retimed] = field(default_factory=list)
 
 
 def final_evaluations(cost: AnyCost, theta: Placement) -> list[CostBreakdown]:
@@ -106,12 +110,14 @@ def take_result(
     final: CostBreakdown,
     found: Found,
     *,
+    take: int = 0,
     robot: Robot,
     scenario: Scenario,
     with_cell: Robot | None,
     metadata: dict[str, Any],
 ) -> PlacementResult:
-    """One take's :class:`PlacementResult` at the θ* the search found."""
+    """One take's :class:`PlacementResult` at the θ* the search found (``take``: its
+    index among the takes)."""
     ik = final.ik
     assert ik is not None
     placed = cost.placed(found.theta)
@@ -144,7 +150,8 @@ def take_result(
         human_comfort=cost.human_comfort(placed),
         **_exact_clearances(robot, with_cell, scenario, cost, placed, ik.q),  # type: ignore[arg-type]
     )
-    result.requirements = _timing_by_retiming(result, robot)
+    known = next((r.retiming for r in found.retimed if r.is_for(take, found.theta, ik.q)), None)
+    result.requirements = _timing_by_retiming(result, robot, known)
     if found.exists:
         result.requirements = result.requirements.with_exists(
             answer_exists(found.exists, result.requirements)
@@ -167,14 +174,17 @@ def answer_exists(
     return exists
 
 
-def _timing_by_retiming(result: PlacementResult, robot: Robot) -> Requirements:
+def _timing_by_retiming(
+    result: PlacementResult, robot: Robot, known: Retiming | None = None
+) -> Requirements:
     """The timing requirement refereed by the retiming itself (Toppra, or its uniform
     fallback, with the acceleration limits), as reach is by Drake's IK; where the path
-    cannot be retimed, the search's velocity-only measure stays, and says why."""
+    cannot be retimed, the search's velocity-only measure stays, and says why.
+    ``known``: ``result.retime(robot=robot)`` already made (by the search's referee)."""
     records = result.requirements
     timing = records["timing"]
     try:
-        retiming = result.retime(robot=robot)
+        retiming = known if known is not None else result.retime(robot=robot)
     except DrakeCollabError as err:
         note = f"the frames' velocity-limited estimate: not retimed ({str(err).splitlines()[0]})"
         return Requirements([replace(r, worst=f"{r.worst}; {note}") if r is timing else r

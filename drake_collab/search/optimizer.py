@@ -53,7 +53,12 @@ from drake_collab.search.keyframes import keyframe_cost, relaxed_cost
 from drake_collab.search.lexicographic import ConstrainedSearch
 from drake_collab.search.methods import CostEvaluator
 from drake_collab.search.path_program import repair_with_path_program
-from drake_collab.search.referee import retimed_slowdowns, tightened, timing_undershoot
+from drake_collab.search.referee import (
+    Retimed,
+    retimed_slowdowns,
+    tightened,
+    timing_undershoot,
+)
 from drake_collab.search.restarts import (
     pruned_restarts,
     random_starts,
@@ -340,6 +345,7 @@ def optimize_placement(
                 take_cost,
                 final,
                 found,
+                take=k,
                 robot=robot,
                 scenario=scenario,
                 with_cell=with_cell,
@@ -441,6 +447,7 @@ def _search(
         leave=False,
     )
     relaxed_work = (0, 0)
+    retimed: list[Retimed] = []  # the referee's retimings, for the answer's record
     # The batched solver works on many tiny (7×7) systems: BLAS threads only
     # add overhead there (measured 2–5× slower), and worker processes are the
     # parallelism that pays.
@@ -506,7 +513,7 @@ def _search(
             exists = outcome.exists
             relaxed_work = (outcome.evaluations, outcome.frame_solves)
             finals = final_evaluations(constrained.relaxed if chosen.relaxed else cost, theta)
-            undershoot = timing_undershoot(cost, theta, finals, scenario)
+            undershoot = timing_undershoot(cost, theta, finals, scenario, retimed)
             if undershoot is not None:
                 # The estimate met the timing where Toppra does not: once more, with the
                 # estimate's bound tightened by the ratio measured here (referee.py).
@@ -518,7 +525,7 @@ def _search(
                 other_finals = final_evaluations(
                     again.relaxed if second.best.relaxed else cost, other
                 )
-                other_slowdowns = retimed_slowdowns(cost, other, other_finals, scenario)
+                other_slowdowns = retimed_slowdowns(cost, other, other_finals, scenario, retimed)
                 above = level_of("timing") - 1
                 relaxed_work = (relaxed_work[0] + second.evaluations,
                                 relaxed_work[1] + second.frame_solves)  # fmt: skip
@@ -585,4 +592,5 @@ def _search(
         wall_time=time.perf_counter() - started,
         workers=workers,
         exists=exists,
+        retimed=retimed,
     )  # fmt: skip

@@ -14,12 +14,12 @@ of the higher levels as the first one did.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from drake_collab.cost.breakdown import CostBreakdown
-from drake_collab.cost.placement_cost import PlacementCost
+from drake_collab.drake.retime import Retiming
 from drake_collab.exceptions import DrakeCollabError
 from drake_collab.geometry.placement import Placement
 from drake_collab.requirements.measure import TOLERANCE, segment_speed_ratio, velocity_slowdown
@@ -27,43 +27,69 @@ from drake_collab.results.placement_result import retime_placed
 from drake_collab.schema.scenario import Scenario
 from drake_collab.search.evaluator import AnyCost, take_costs
 
-__all__ = ["retimed_slowdowns", "tightened", "timing_undershoot"]
+__all__ = ["Retimed", "retimed_slowdowns", "tightened", "timing_undershoot"]
 
 # At most this many times the estimate's bound is tightened (the ratio measured at
 # the answer can be far off elsewhere: a branch flip that Toppra cannot smooth).
 MAX_UNDERSHOOT = 1.5
 
 
+@dataclass(frozen=True)
+class Retimed:
+    """One take's retiming at θ from the joint path q (N, n) [rad]: the answer's record
+    reuses it where its θ and q are these (the same call: measured, a third of the time
+    the search of problem (b) spent after its restarts)."""
+
+    take: int
+    theta: Placement
+    q: np.ndarray
+    retiming: Retiming
+
+    def is_for(self, take: int, theta: Placement, q: np.ndarray) -> bool:
+        return (
+            take == self.take
+            and np.array_equal(theta.to_array(), self.theta.to_array())
+            and np.array_equal(q, self.q)
+        )
+
+
 def retimed_slowdowns(
-    cost: AnyCost, theta: Placement, finals: list[CostBreakdown], scenario: Scenario
+    cost: AnyCost,
+    theta: Placement,
+    finals: list[CostBreakdown],
+    scenario: Scenario,
+    memo: list[Retimed] | None = None,
 ) -> list[float | None]:
     """Each take's retimed slowdown at θ from its final IK answer (None: not retimed),
-    as :meth:`~drake_collab.PlacementResult.retime` would find it."""
+    as :meth:`~drake_collab.PlacementResult.retime` would find it; each retiming is
+    added to ``memo`` where one is given."""
     out: list[float | None] = []
-    for take, final in zip(take_costs(cost), finals, strict=True):
-        out.append(_retimed(take, theta, final, scenario))
+    for k, (take, final) in enumerate(zip(take_costs(cost), finals, strict=True)):
+        assert final.ik is not None
+        placed = take.placed(theta)
+        try:
+            retiming = retime_placed(placed.times, final.ik.q, placed, robot=take.robot,
+                                     scenario=scenario)  # fmt: skip
+        except DrakeCollabError:
+            out.append(None)  # the answer's record says why; nothing to calibrate by
+            continue
+        if memo is not None:
+            memo.append(Retimed(k, theta, final.ik.q.copy(), retiming))
+        out.append(float(retiming.slowdown))
     return out
 
 
-def _retimed(
-    take: PlacementCost, theta: Placement, final: CostBreakdown, scenario: Scenario
-) -> float | None:
-    assert final.ik is not None
-    placed = take.placed(theta)
-    try:
-        retiming = retime_placed(placed.times, final.ik.q, placed, robot=take.robot,
-                                 scenario=scenario)  # fmt: skip
-    except DrakeCollabError:
-        return None  # the answer's record says why; nothing to calibrate by
-    return float(retiming.slowdown)
-
-
 def timing_undershoot(
-    cost: AnyCost, theta: Placement, finals: list[CostBreakdown], scenario: Scenario
+    cost: AnyCost,
+    theta: Placement,
+    finals: list[CostBreakdown],
+    scenario: Scenario,
+    memo: list[Retimed] | None = None,
 ) -> tuple[float, list[float | None]] | None:
     """(ratio, slowdowns): the largest retimed slowdown over its velocity-limited
     estimate (≥ 1) among the takes whose estimate meets ``max_slowdown`` and whose
-    retiming does not, and every take's retimed slowdown; None when there is none."""
+    retiming does not, and every take's retimed slowdown; None when there is none.
+    The retimings made are added to ``memo`` where one is given."""
     bound = scenario.requirements.max_slowdown * (1 + TOLERANCE["x"])
     estimates = []
     for take, final in zip(take_costs(cost), finals, strict=True):
@@ -73,7 +99,7 @@ def timing_undershoot(
         estimates.append(velocity_slowdown(np.nan_to_num(speed, nan=0.0), take.demo.times))
     if all(estimate > bound for estimate in estimates):
         return None  # the search knows the timing is unmet: no retiming needed to say so
-    slowdowns = retimed_slowdowns(cost, theta, finals, scenario)
+    slowdowns = retimed_slowdowns(cost, theta, finals, scenario, memo)
     ratio = None
     for estimate, slowdown in zip(estimates, slowdowns, strict=True):
         if slowdown is not None and estimate <= bound < slowdown:
