@@ -241,8 +241,8 @@ def test_a_result_records_what_its_own_answer_meets_as_existing(problem, iiwa):
     found = Found(runs=[], best=0, theta=Placement(), finals=[final], margin_relaxed=False,
                   evaluations=0, frame_solves=0, wall_time=1.0, workers=1,
                   exists={"reach": False, "joint step": None})  # fmt: skip
-    result = take_result(cost, final, found, robot=iiwa, scenario=scenario, with_cell=None,
-                         metadata={})  # fmt: skip
+    result = take_result(cost, final, found, take=0, robot=iiwa, scenario=scenario,
+                         with_cell=None, metadata={})  # fmt: skip
     reach = result.requirements["reach"]
     assert reach.met and reach.exists is True
     step = result.requirements["joint step"]

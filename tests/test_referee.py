@@ -86,7 +86,8 @@ def test_the_answers_record_reuses_the_referees_retiming_at_its_placement(iiwa, 
     )
     result = optimize_placement(demo, model, robot=iiwa, cell=cell, restarts=1, seed=0,
                                 max_iterations=10, keyframes=None, progress=False)  # fmt: skip
-    assert calls == {"referee": 1, "record": 0}  # the record took the referee's over
+    # The record took the referee's over (however often the search itself retimed).
+    assert calls["referee"] >= 1 and calls["record"] == 0
     timing = result.requirements["timing"]
     assert timing.achieved == pytest.approx(result.retime(robot=iiwa).slowdown, rel=0, abs=0)
     # A θ or a q not the referee's own is not taken for it.

@@ -211,3 +211,10 @@ def test_quaternion_product_composes_rotations_as_matrices_do():
     )
     with pytest.raises(InvalidInputError, match="q_b is not a rotation"):
         quaternion_product(a, np.zeros(4))
+
+
+def test_matrix_to_quaternion_refuses_what_is_no_rotation():
+    with pytest.raises(InvalidInputError, match=r"R is not a rotation: det -1"):
+        matrix_to_quaternion(np.diag([1.0, 1.0, -1.0]))  # a reflection
+    with pytest.raises(InvalidInputError, match=r"R at index \(1,\) is not a rotation: det nan"):
+        matrix_to_quaternion(np.stack([np.eye(3), np.full((3, 3), np.nan)]))

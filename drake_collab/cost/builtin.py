@@ -153,7 +153,6 @@ class OrientationTerm:
         if not context.with_gradient:
             return value, _ZERO3
         assert context.jacobian is not None and context.dq_dtheta is not None
-        assert context.reached_rotations is not None
         # d(angle²) = 2 rᵀ (δω_reached − δω*), r = log(R_reached R*ᵀ) in world; the
         # targets turn about world z with yaw: δω* = ẑ δyaw.
         r = _rotation_vectors(context.ik.reached_quaternions, target_q)

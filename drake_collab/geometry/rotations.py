@@ -98,10 +98,23 @@ def matrix_to_quaternion(R: npt.ArrayLike | RotationMatrix) -> np.ndarray:
     well-conditioned formula, as scipy's ``from_matrix`` does, so the sign is
     scipy's (that component positive; q and −q are the same rotation). For
     rotations only: unlike scipy, a matrix is not orthonormalised first (a
-    non-rotation gives the quaternion of no particular rotation). Measured: ~8×
-    faster than scipy on 200 matrices, agreeing with it to ~1e-16.
+    non-rotation gives the quaternion of no particular rotation); a matrix that is
+    not finite or whose determinant is not positive is refused. Measured: ~2× faster
+    than scipy on 200 matrices, agreeing with it to ~1e-16.
+
+    Raises:
+        InvalidInputError: a matrix not finite, or with det ≤ 0 (a reflection).
     """
     M = _matrices(R, "R")
+    with np.errstate(invalid="ignore"):  # (a NaN matrix: refused below)
+        det = np.linalg.det(M)
+    bad = ~(np.isfinite(det) & (det > 0))
+    if np.any(bad):
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        where = f" at index {index}" if index else ""
+        raise InvalidInputError(
+            f"R{where} is not a rotation: det {float(det[index]):.3g} (not finite or ≤ 0)"
+        )
     m = [[M[..., r, c] for c in range(3)] for r in range(3)]
     trace = m[0][0] + m[1][1] + m[2][2]
     # The four formulas, each well conditioned where its leading term is largest:

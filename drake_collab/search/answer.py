@@ -110,7 +110,7 @@ def take_result(
     final: CostBreakdown,
     found: Found,
     *,
-    take: int = 0,
+    take: int,
     robot: Robot,
     scenario: Scenario,
     with_cell: Robot | None,

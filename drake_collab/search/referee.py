@@ -34,7 +34,7 @@ __all__ = ["Retimed", "retimed_slowdowns", "tightened", "timing_undershoot"]
 MAX_UNDERSHOOT = 1.5
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Retimed:
     """One take's retiming at θ from the joint path q (N, n) [rad]: the answer's record
     reuses it where its θ and q are these (the same call: measured, a third of the time
