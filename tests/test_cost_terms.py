@@ -148,7 +148,7 @@ def test_the_orientation_terms_rotation_vectors_are_scipys():
     # rotation and near a half turn as well as in general.
     from scipy.spatial.transform import Rotation  # noqa: PLC0415
 
-    from drake_collab.cost.builtin import _rotation_vectors  # noqa: PLC0415
+    from drake_collab.geometry.rotations import rotation_vectors  # noqa: PLC0415
 
     rng = np.random.default_rng(12)
     target = Rotation.random(60, random_state=13)
@@ -160,5 +160,5 @@ def test_the_orientation_terms_rotation_vectors_are_scipys():
     ])  # fmt: skip
     reached = Rotation.from_rotvec(turns) * target
     q_reached = reached.as_quat(scalar_first=True) * rng.choice([-1.0, 1.0], (60, 1))
-    got = _rotation_vectors(q_reached, target.as_quat(scalar_first=True))
+    got = rotation_vectors(q_reached, target.as_quat(scalar_first=True))
     np.testing.assert_allclose(got, (reached * target.inv()).as_rotvec(), rtol=0, atol=1e-12)

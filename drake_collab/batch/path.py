@@ -88,9 +88,10 @@ def solve_path_batch(
             if value is not None:
                 value[frames] = getattr(retry, f.name)
 
+    R_targets = None if quats is None else quaternion_to_matrix(quats)
     # The first frame picks the branch; every frame then starts on it.
     first = solve_batch(
-        chain, positions[:1], None if quats is None else quaternion_to_matrix(quats[:1]), seed,
+        chain, positions[:1], None if R_targets is None else R_targets[:1], seed,
         config=config, **options,
     )  # fmt: skip
     result = solve(0, first.q[0])
@@ -113,7 +114,6 @@ def solve_path_batch(
             continue
         break  # the branch change is real: neither side can avoid it
     if sensitivities:
-        R_targets = None if quats is None else quaternion_to_matrix(quats)
         sens = ik_sensitivities(chain, result.q, positions, R_targets, config=config)
         result.dq_dp, result.dq_domega, result.jacobian = sens.dq_dp, sens.dq_domega, sens.jacobian
     return result

@@ -16,7 +16,7 @@ from drake_collab.batch.clearance import Penalty
 from drake_collab.cost.terms import CostContext
 from drake_collab.drake.clearance import PartnerGeometry
 from drake_collab.drake.robot import Robot
-from drake_collab.geometry.rotations import hamilton_product, quaternion_angle
+from drake_collab.geometry.rotations import quaternion_angle, rotation_vectors
 from drake_collab.motion.demo import CollaborativeDemo
 from drake_collab.schema.weights import CostWeights
 from drake_collab.workspace.density import WorkspaceDensity
@@ -85,21 +85,6 @@ def _joint_limit_ratio(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndar
     return ratio, slope
 
 
-def _rotation_vectors(q_reached: np.ndarray, q_target: np.ndarray) -> np.ndarray:
-    """log(R_reached R_targetᵀ) (N, 3) [rad] in world, of unit quaternions (N, 4): the
-    vector part v and scalar w of q_reached ⊗ q_target*, turned 2·atan2(‖v‖, |w|) about
-    v (w ≥ 0 taken: the angle in [0, π]). (scipy's ``as_rotvec`` of the same, to
-    rounding, at a tenth of the time.)"""
-    conjugate = q_target * np.array([1.0, -1.0, -1.0, -1.0])
-    relative = hamilton_product(q_reached, conjugate)
-    w, v = relative[:, 0], relative[:, 1:]
-    norm = np.sqrt(np.einsum("ij,ij->i", v, v))
-    angle = 2.0 * np.arctan2(norm, np.abs(w))
-    # angle/‖v‖ → 2/|w| as v → 0 (no rotation: no direction needed).
-    scale = np.where(norm > 0.0, angle / np.where(norm > 0.0, norm, 1.0), 2.0 / np.abs(w))
-    return (np.where(w < 0.0, -scale, scale))[:, None] * v
-
-
 def _human_start_jacobian(context: CostContext) -> tuple[np.ndarray, np.ndarray]:
     """x* (3,) [m], the placed human start, and dx*/dθ (3, 3)."""
     origin = context.origin
@@ -155,7 +140,7 @@ class OrientationTerm:
         assert context.jacobian is not None and context.dq_dtheta is not None
         # d(angle²) = 2 rᵀ (δω_reached − δω*), r = log(R_reached R*ᵀ) in world; the
         # targets turn about world z with yaw: δω* = ẑ δyaw.
-        r = _rotation_vectors(context.ik.reached_quaternions, target_q)
+        r = rotation_vectors(context.ik.reached_quaternions, target_q)
         d_omega = np.einsum("nik,nkj->nij", context.jacobian[:, :3, :], context.dq_dtheta)
         d_omega[:, 2, 2] -= 1.0
         return value, 2.0 * w.orientation * np.einsum("ni,nij->j", r, d_omega)
