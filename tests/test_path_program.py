@@ -268,6 +268,14 @@ def test_a_shorter_path_gets_more_starts_for_the_same_frames_solved():
     assert starts_for(0, 8) == 0  # no repair stays no repair
 
 
+def test_a_shorter_path_chooses_its_first_posture_among_fewer():
+    from drake_collab.search.path_program import FIRST_POSTURES, postures_for  # noqa: PLC0415
+
+    assert [postures_for(n) for n in (64, 200, 32, 8, 2, 1)] == [
+        FIRST_POSTURES, FIRST_POSTURES, FIRST_POSTURES // 2, FIRST_POSTURES // 8, 1, 1
+    ]  # fmt: skip
+
+
 def test_path_starts_is_checked():
     with pytest.raises(ConfigError, match=r"requirements.path_starts must be an integer >= 0"):
         RequirementsConfig(path_starts=-1).validate()
@@ -304,3 +312,115 @@ def test_the_exact_clearances_are_drakes_own_and_their_gradient_matches_central_
         np.testing.assert_allclose(d_cell[:, j], (plus - minus) / (2 * h), atol=2e-3)
         np.testing.assert_allclose(d_own[:, j], (plus_own - minus_own) / (2 * h), atol=2e-3)
     assert np.abs(d_cell).max() > 0.05  # the floor pulls on the bent arm
+
+
+def test_the_violation_is_zero_where_solved_and_counts_each_excess_in_its_tolerance(problem):
+    q_true, _, _, _, program = problem
+    start = q_true + np.random.default_rng(0).uniform(-0.1, 0.1, q_true.shape)  # (as above)
+    theta0 = np.array([0.04, -0.03, 0.08])
+    answer = program.solve(theta0, start)
+    assert answer.solved
+    before = program.violation(answer.theta, answer.q)
+    assert before <= 1e-3  # (SNOPT's tolerances)
+    assert program.violation(theta0, start) > 1.0
+    # Frame 2's target 1 cm along its own x: its first position row moves by −1 cm, and
+    # the violation grows by that row's excess over its bound, in units of the bound.
+    v0 = program.constraints(answer.theta, answer.q)[0][2, 0]
+    b = program.position_bound
+    saved = program.p_D
+    program.p_D = saved.copy()
+    program.p_D[2] += program.R_D[2] @ np.array([0.01, 0.0, 0.0])
+    try:
+        moved = program.violation(answer.theta, answer.q)
+    finally:
+        program.p_D = saved
+    # (That row's own excess before, if SNOPT left one within its tolerance, is replaced.)
+    expected = before - max(abs(v0) - b, 0.0) / b + (abs(v0 - 0.01) - b) / b
+    assert moved == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+def test_the_later_starts_try_random_postures_at_the_nearest_unsolved_end(iiwa):
+    from drake_collab.geometry.placement import PlacementBounds  # noqa: PLC0415
+    from drake_collab.search.path_program import FIRST_POSTURES, _LaterStarts  # noqa: PLC0415
+
+    bounds = PlacementBounds(x=(-1.0, 1.0), y=(-0.5, 0.5), yaw=(-1.0, 1.0))
+    ends = [np.array([0.3, 0.1, 0.2]), np.array([-0.2, 0.0, -0.1])]
+    later = _LaterStarts(iiwa, bounds, ends, seed=0)  # (FIRST_POSTURES at a time)
+    starts = [later.next() for _ in range(4)]
+    # Before any unsolved answer: a θ in the bounds, then the search's ends in turn.
+    for theta, firsts in starts[0::2]:
+        assert firsts is None
+        assert np.all(theta >= bounds.lower) and np.all(theta <= bounds.upper)
+    assert [theta.tolist() for theta, _ in starts[1::2]] == [e.tolist() for e in ends]
+    for _, firsts in starts[1::2]:
+        assert firsts is not None and firsts.shape == (FIRST_POSTURES, iiwa.num_joints)
+        assert np.all(firsts >= iiwa.lower_limits) and np.all(firsts <= iiwa.upper_limits)
+    later.unsolved(np.array([0.5, 0.2, 0.3]), 4.0)
+    later.unsolved(np.array([2.0, 0.1, 0.0]), 1.5)  # the nearest; projected into the bounds
+    later.unsolved(np.array([0.0, 0.0, 0.0]), 9.0)
+    later.unsolved(np.array([0.1, 0.1, 0.1]), float("nan"))  # not a measure: ignored
+    later.next()  # (a θ in the bounds)
+    theta, firsts = later.next()
+    np.testing.assert_allclose(theta, [1.0, 0.1, 0.0])
+    assert firsts is not None
+    # The same seed draws the same starts.
+    again = _LaterStarts(iiwa, bounds, ends, seed=0)
+    np.testing.assert_array_equal(again.next()[0], starts[0][0])
+
+
+def test_a_later_start_keeps_the_first_posture_whose_path_is_nearest(problem, iiwa):
+    from drake_collab.search.path_program import _nearest_path  # noqa: PLC0415
+
+    q_true, _, _, cost, program = problem
+    rng = np.random.default_rng(4)
+    firsts = np.vstack([iiwa.random_positions(rng, 3), q_true[:1]])
+    chosen = _nearest_path(cost, program, np.zeros(3), firsts)
+    violations = [
+        program.violation(np.zeros(3), cost.evaluate(np.zeros(3), q_init=f, backend="batch").ik.q)
+        for f in firsts
+    ]
+    assert program.violation(np.zeros(3), chosen) == pytest.approx(min(violations))
+    assert chosen.shape == q_true.shape
+
+
+def test_the_repair_feeds_every_unsolved_answer_to_the_later_starts(problem, monkeypatch):
+    from drake_collab.search import path_program  # noqa: PLC0415
+    from drake_collab.search.answer import Found  # noqa: PLC0415
+    from drake_collab.search.path_program import ProgramAnswer  # noqa: PLC0415
+
+    q_true, _, scenario, cost, program = problem
+    scenario = replace(scenario, requirements=replace(scenario.requirements, path_starts=6))
+    wrong = Placement(x=0.3)  # the generating path 0.3 m off: no frame reached
+    final = path_program.measured_at(cost, wrong, q_true)
+    found = Found(runs=[], best=0, theta=wrong, finals=[final], margin_relaxed=False,
+                  evaluations=0, frame_solves=0, wall_time=1.0, workers=1,
+                  exists={})  # fmt: skip
+    # SNOPT replaced: start i ends unsolved at ends[i], with violations[i].
+    ends = [np.array([0.01 * i, -0.02 * i, 0.1 * i]) for i in range(6)]
+    measures = [5.0, 2.0, 7.0, 1.0, 3.0, 9.0]
+    violations = {tuple(np.round(e, 9)): v for e, v in zip(ends, measures, strict=True)}
+    started: list[np.ndarray] = []
+
+    def solve(self, theta0, q0):
+        started.append(np.asarray(theta0, dtype=float))
+        return ProgramAnswer(theta=ends[len(started) - 1], q=np.asarray(q0), solved=False,
+                             seconds=0.0)  # fmt: skip
+
+    def violation(self, theta, q):
+        return violations.get(tuple(np.round(np.asarray(theta, dtype=float), 9)), 1e9)
+
+    monkeypatch.setattr(path_program.PathProgram, "solve", solve)
+    monkeypatch.setattr(path_program.PathProgram, "violation", violation)
+    kept, record = repair_with_path_program(cost, scenario, program.bounds, found)
+    assert record is not None and record["starts"] == 6 and record["won"] is None
+    assert kept.theta == found.theta
+    # The answer with its own path, then with the rest posture's; then in turn a θ in
+    # the bounds and the nearest unsolved end so far: after ends 0–2, end 1 (2.0); after
+    # ends 3–4, end 3 (1.0).
+    np.testing.assert_array_equal(started[0], wrong.to_array())
+    np.testing.assert_array_equal(started[1], wrong.to_array())
+    np.testing.assert_allclose(started[3], ends[1])
+    np.testing.assert_allclose(started[5], ends[3])
+    for k in (2, 4):
+        assert np.all(started[k] >= program.bounds.lower)
+        assert np.all(started[k] <= program.bounds.upper)

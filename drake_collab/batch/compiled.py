@@ -157,34 +157,58 @@ def _derivatives(q: Array, q_rest: Array, has_R: bool, wp: float, wo: float, wr:
 
 
 @njit(cache=True)
-def _cholesky_solve(Hs: Array, b: Array, L: Array, y: Array, x: Array) -> bool:
-    """x = Hs⁻¹ b by Cholesky (n small); returns False (x = 0) where Hs is not
-    positive definite or the answer is not finite."""
-    n = b.shape[0]
+def _cholesky(D: Array, L: Array) -> bool:
+    """L Lᵀ = D (n × n); False where D is not positive definite."""
+    n = D.shape[0]
     for j in range(n):
-        d = Hs[j, j]
+        d = D[j, j]
         for k in range(j):
             d -= L[j, k] * L[j, k]
         if not d > 0.0:
-            x[:] = 0.0
             return False
         L[j, j] = math.sqrt(d)
         for i in range(j + 1, n):
-            v = Hs[i, j]
+            v = D[i, j]
             for k in range(j):
                 v -= L[i, k] * L[j, k]
             L[i, j] = v / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _lower_solve(L: Array, b: Array, out: Array) -> None:
+    """out = L⁻¹ b (L lower triangular)."""
+    n = b.shape[0]
     for i in range(n):
         v = b[i]
         for k in range(i):
-            v -= L[i, k] * y[k]
-        y[i] = v / L[i, i]
+            v -= L[i, k] * out[k]
+        out[i] = v / L[i, i]
+
+
+@njit(cache=True)
+def _upper_solve(L: Array, b: Array, out: Array) -> None:
+    """out = L⁻ᵀ b."""
+    n = b.shape[0]
     for i in range(n - 1, -1, -1):
-        v = y[i]
+        v = b[i]
         for k in range(i + 1, n):
-            v -= L[k, i] * x[k]
-        x[i] = v / L[i, i]
-    for i in range(n):
+            v -= L[k, i] * out[k]
+        out[i] = v / L[i, i]
+
+
+@njit(cache=True)
+def _cholesky_solve(Hs: Array, b: Array, L: Array, y: Array, x: Array) -> bool:
+    """x = Hs⁻¹ b by Cholesky (n small); returns False (x = 0) where Hs is not
+    positive definite or the answer is not finite."""
+    if not _cholesky(Hs, L):
+        x[:] = 0.0
+        return False
+    _lower_solve(L, b, y)
+    _upper_solve(L, y, x)
+    for i in range(b.shape[0]):
         if not math.isfinite(x[i]):
             x[:] = 0.0
             return False

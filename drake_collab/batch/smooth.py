@@ -13,13 +13,15 @@ f_n the per-frame soft-IK objective (targets, rest posture; :mod:`.objective`), 
 the smoothness [1/rad²] and the optional hinge on every joint's step beyond s [rad]
 (a bound on |Δq| such as B*'s 0.2 rad). ½∇²F is block tridiagonal (the per-frame
 Hessians on the diagonal, diagonal blocks of segment weights beside it): a banded
-system of bandwidth n, one LAPACK call per step. The answer's derivatives with
-respect to the targets follow from the same system (:class:`PathCoupling`): the
-per-frame sensitivities, coupled.
+system of bandwidth n, one block Cholesky a step in the compiled loop
+(:mod:`.compiled_path`, the default) and one LAPACK call in the numpy reference loop.
+The answer's derivatives with respect to the targets follow from the same system
+(:class:`PathCoupling`): the per-frame sensitivities, coupled.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +30,8 @@ import scipy.linalg
 
 from drake_collab.batch._checks import as_batch
 from drake_collab.batch.chain import KinematicChain
+from drake_collab.batch.compiled import _DAMPING_MAX
+from drake_collab.batch.compiled_path import smooth_path_compiled
 from drake_collab.batch.objective import _evaluate, _rotation_angles, _Weights
 from drake_collab.batch.sensitivities import (
     _on_free_joints,
@@ -42,8 +46,6 @@ from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.schema.solvers import IkConfig
 
 __all__ = ["PathCoupling", "solve_smooth_path"]
-
-_DAMPING_MAX = 1e10
 
 
 def _path_terms(
@@ -129,6 +131,68 @@ class PathCoupling:
         return x.reshape(N, n, k)
 
 
+def _numpy_loop(
+    model: Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray, np.ndarray]],
+    chain: KinematicChain,
+    Q: np.ndarray,
+    w: _Weights,
+    max_iterations: int,
+    tolerance: float,
+    damping: float,
+    max_step: float | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
+    """The reference loop of :func:`solve_smooth_path` (what the compiled one does, step
+    for step): (Q, ½∇F and the segment weights at Q, iterations, converged)."""
+    N, n = Q.shape
+    lo, hi = chain.lower_limits, chain.upper_limits
+    F, G, H, W = model(Q)
+    lam, nu = float(damping), 2.0
+    iterations = 0
+    converged = False
+    for _ in range(int(max_iterations)):
+        frozen = active_bounds(chain, Q.T, G.T).T
+        g_free = np.where(frozen, 0.0, G)
+        if not g_free.any():
+            converged = True
+            break
+        blocks = H.copy()
+        blocks[:, np.arange(n), np.arange(n)] += lam
+        band = _banded(blocks, W, frozen)
+        iterations += 1
+        try:
+            # Symmetric: the upper half of the band storage, by Cholesky (as compiled).
+            step = scipy.linalg.solveh_banded(band[: n + 1], -g_free.ravel()).reshape(N, n)
+        except np.linalg.LinAlgError:
+            step = None  # not positive definite in floating point: a rejected step
+        small = False
+        if step is not None and np.all(np.isfinite(step)):
+            if max_step is not None:
+                step *= min(1.0, max_step / max(np.abs(step).max(), 1e-300))
+            Q_trial = np.clip(Q + step, lo, hi)
+            step = Q_trial - Q
+            predicted = -(2.0 * np.sum(G * step) + np.sum(step * np.einsum("nij,nj->ni", H, step))
+                          + np.sum(W * np.diff(step, axis=0) ** 2))  # fmt: skip
+            small = np.abs(step).max() <= tolerance and lam <= max(w.rest, 1e-9)
+            F_trial, G_trial, H_trial, W_trial = model(Q_trial)
+            if F_trial < F and predicted > 0:
+                rho = (F - F_trial) / predicted
+                Q, F, G, H, W = Q_trial, F_trial, G_trial, H_trial, W_trial
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                if small:
+                    converged = True
+                    break
+                continue
+        lam *= nu
+        nu *= 2.0
+        if lam > _DAMPING_MAX:
+            break
+        if small:
+            converged = True
+            break
+    return Q, G, W, iterations, converged
+
+
 def solve_smooth_path(
     chain: KinematicChain,
     positions: npt.ArrayLike,
@@ -145,6 +209,7 @@ def solve_smooth_path(
     damping: float = 1e-6,
     max_step: float | None = 0.3,
     sensitivities: bool = False,
+    compiled: bool = True,
 ) -> BatchIkResult:
     """Soft IK of every frame of a path, coupled by w_s Σ‖q_{n+1} − q_n‖².
 
@@ -171,6 +236,8 @@ def solve_smooth_path(
         max_step: largest change of a joint in one step [rad or m]; None: no trust region.
         sensitivities: also fill the per-frame ``dq_dp``, ``dq_domega``, ``jacobian``
             and the :class:`PathCoupling` (``coupling``) that couples them.
+        compiled: the loop compiled (default, :mod:`drake_collab.batch.compiled_path`)
+            or in numpy (the reference it is tested against).
 
     Returns:
         the answers (``objective``: each frame's own f_n; ``iterations``: the path's
@@ -183,6 +250,13 @@ def solve_smooth_path(
         raise InvalidInputError(
             f"smoothness must be a finite number >= 0 [1/rad²], got {smoothness!r}"
         )
+    for name, value, least in (("max_step", max_step, 0.0), ("step_bound", step_bound, 0.0)):
+        if value is not None and not (value > least and not np.isnan(value)):
+            raise InvalidInputError(f"{name} must be > 0 [rad or m] or None, got {value!r}")
+    if not (np.isfinite(step_weight) and step_weight >= 0):
+        raise InvalidInputError(f"step_weight must be finite and >= 0, got {step_weight!r}")
+    if not (np.isfinite(damping) and damping > 0):
+        raise InvalidInputError(f"damping must be finite and > 0, got {damping!r}")
     Q = np.clip(as_batch(q0, N, n, "q0"), chain.lower_limits, chain.upper_limits).copy()
     rest = as_batch(chain.rest_posture if q_rest is None else q_rest, N, n, "q_rest")
     w = _Weights.from_config(config)
@@ -193,7 +267,6 @@ def solve_smooth_path(
     p_T = np.ascontiguousarray(points.T)
     R_obj = np.ascontiguousarray(R_t.transpose(1, 2, 0)) if use_R and R_t is not None else None
     rest_T = np.ascontiguousarray(rest.T)
-    lo, hi = chain.lower_limits, chain.upper_limits
 
     def model(Qm: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         state = _evaluate(chain, np.ascontiguousarray(Qm.T), p_T, R_obj, rest_T, w, True)
@@ -201,43 +274,18 @@ def solve_smooth_path(
         coupled, grad, weights = _path_terms(Qm, smoothness, step_bound, step_weight)
         return float(state.f.sum()) + coupled, state.g.T + grad, state.H.transpose(2, 0, 1), weights
 
-    F, G, H, W = model(Q)
-    lam, nu = float(damping), 2.0
-    iterations = 0
-    converged = False
-    for _ in range(int(max_iterations)):
-        frozen = active_bounds(chain, Q.T, G.T).T
-        g_free = np.where(frozen, 0.0, G)
-        if not g_free.any():
-            converged = True
-            break
-        blocks = H.copy()
-        blocks[:, np.arange(n), np.arange(n)] += lam
-        band = _banded(blocks, W, frozen)
-        step = scipy.linalg.solve_banded((n, n), band, -g_free.ravel()).reshape(N, n)
-        iterations += 1
-        if max_step is not None:
-            step *= min(1.0, max_step / max(np.abs(step).max(), 1e-300))
-        Q_trial = np.clip(Q + step, lo, hi)
-        step = Q_trial - Q
-        predicted = -(2.0 * np.sum(G * step) + np.sum(step * np.einsum("nij,nj->ni", H, step))
-                      + np.sum(W * np.diff(step, axis=0) ** 2))  # fmt: skip
-        small = np.abs(step).max() <= tolerance and lam <= max(w.rest, 1e-9)
-        F_trial, G_trial, H_trial, W_trial = model(Q_trial)
-        if F_trial < F and predicted > 0:
-            rho = (F - F_trial) / predicted
-            Q, F, G, H, W = Q_trial, F_trial, G_trial, H_trial, W_trial
-            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-        else:
-            lam *= nu
-            nu *= 2.0
-            if lam > _DAMPING_MAX:
-                break
-        if small:
-            converged = True
-            break
-
+    if compiled:
+        Q, iterations, converged = smooth_path_compiled(
+            chain, p_T, R_obj, Q, rest, w, smoothness=smoothness, step_bound=step_bound,
+            step_weight=step_weight, max_iterations=max_iterations, tolerance=tolerance,
+            damping=damping, max_step=max_step,
+        )  # fmt: skip
+        if sensitivities:
+            _, G, _, W = model(Q)  # (the loop's own, at its answer)
+    else:
+        Q, G, W, iterations, converged = _numpy_loop(
+            model, chain, Q, w, max_iterations, tolerance, damping, max_step
+        )
     qT = np.ascontiguousarray(Q.T)
     f_frames = _evaluate(chain, qT, p_T, R_obj, rest_T, w, False).f
     R, p, _, _ = chain._kinematics(qT, jacobian=False)

@@ -54,7 +54,8 @@ class RequirementsConfig:
             the starts of the program that solves θ and every frame's posture
             together with those requirements as constraints
             (:mod:`drake_collab.search.path_program`: the search's answer, each
-            restart's end, then seeded random placements and first postures), the
+            restart's end, then seeded random placements and random first postures
+            at the unsolved answer nearest to meeting them), the
             first that meets more of them winning; 0: no such repair. That many for
             a path of 64 frames or more; a shorter path of N frames gets
             ``path_starts · min(8, ⌊64 / N⌋)`` (as many frames solved, each start

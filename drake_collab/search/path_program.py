@@ -24,8 +24,9 @@ constraints:
 
 with the smoothest path, Σ‖q_{n+1} − q_n‖² (tiny weight), as the objective among the
 answers near its start. SNOPT (Drake's) solves it from each start in turn — the
-search's answer, each restart's end with its own path, then the first frame from
-seeded random postures (B* draws up to 25 random IK starts per path) — and the first
+search's answer, each restart's end with its own path, then in turn a seeded random
+placement and seeded random first-frame postures at the unsolved answer nearest to
+meeting the constraints (B* draws up to 25 random IK starts per path) — and the first
 start whose answer (measured by Drake's forward kinematics) meets more of the levels
 than the search's answer wins. Units: m, rad.
 """
@@ -45,6 +46,7 @@ from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.cost.placement_cost import PlacementCost
 from drake_collab.drake.exact_distances import ExactClearances
 from drake_collab.drake.ik import margin_limits, measure_path
+from drake_collab.drake.robot import Robot
 from drake_collab.geometry.placement import Placement, PlacementBounds
 from drake_collab.geometry.rotations import quaternion_to_matrix
 from drake_collab.requirements import LEVELS, Requirements, measure_requirements
@@ -71,6 +73,11 @@ MAJOR_ITERATIONS = 100
 MAX_FRAMES = 128
 STARTS_FRAMES = 64  # a path this long gets requirements.path_starts starts, a shorter more
 MAX_STARTS_FACTOR = 8  # (a path out of reach tries every start: 8 frames, 128, ~25 s)
+# Random first-frame postures a later start chooses its batched path from (the one
+# nearest to meeting the constraints: a 6-DoF arm has up to 8 branches), for a path of
+# STARTS_FRAMES frames; a shorter path, with more starts and cheaper ones, fewer (at
+# least 1): its program solves take no longer than the batched paths that choose.
+FIRST_POSTURES = 16
 EXACT_REACH = 0.1  # [m] pairs this far beyond the margin are not measured (not near it)
 _UNBOUNDED = 1.0e3  # [m] a clearance's upper bound (an absent obstacle gives inf)
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
@@ -214,6 +221,31 @@ class PathProgram:
         N = self.num_frames
         return np.tile(lower, N), np.tile(upper, N)
 
+    def violation(self, theta: npt.ArrayLike, q: npt.ArrayLike) -> float:
+        """How far θ [m, m, rad] and q (N, n) [rad] are from meeting the constraints:
+        each row's excess over its bounds in units of its own tolerance (the pose
+        rows' bound, the cosine 1, a clearance's margin [m], at least 1 mm), and each
+        joint step's excess in units of the bound, summed (0: every constraint met).
+        A pose row's tolerance is under a millimetre, so a frame off its target
+        outweighs a step over the bound by as much in radians."""
+        q = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+        values = self.constraints(theta, q)[0].ravel()
+        lower, upper = self._row_bounds()
+        scale = np.tile(self._row_scales(), self.num_frames)
+        excess = np.maximum(lower - values, 0.0) + np.maximum(values - upper, 0.0)
+        total = float(np.sum(excess / scale))
+        if self.step is not None and self.step > 0 and len(q) > 1:
+            excess_steps = np.maximum(np.abs(np.diff(q, axis=0)) - self.step, 0.0)
+            total += float(np.sum(excess_steps)) / self.step
+        return total
+
+    def _row_scales(self) -> np.ndarray:
+        scales = [self.position_bound] * 3
+        if self.R_D is not None:
+            scales += [self.rotation_bound] * 3 + [1.0]
+        scales += [max(margin, 1e-3) for _, margin in self.margins]
+        return np.array(scales)
+
     # ------------------------------------------------------------------ solve
     def solve(self, theta0: npt.ArrayLike, q0: npt.ArrayLike) -> ProgramAnswer:
         """SNOPT from θ0 (3,) [m, m, rad] and q0 (N, n) [rad] (clipped into the limits)."""
@@ -347,12 +379,11 @@ PROGRAM_LEVELS = LEVELS[: LEVELS.index("joints") + 1]
 
 
 def _starts(
-    cost: PlacementCost, found: Found, bounds: PlacementBounds, count: int, seed: int
-) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
-    """(θ, first-frame seed or None, joint path or None) to start from, in order: the
-    answer with its own path; the answer and each other restart's end with the batched
-    path from the rest posture; then in turn a θ drawn in the bounds (its path from the
-    rest posture) and one of those ends with the first frame from a random posture."""
+    found: Found,
+) -> tuple[list[tuple[np.ndarray, np.ndarray | None]], list[np.ndarray]]:
+    """The first starts (θ, joint path or None: from the rest posture), in order:
+    the answer with its own path, then the answer and each other restart's end with
+    the batched path from the rest posture; and those distinct θ."""
     answer = found.finals[0].ik
     assert answer is not None
     best = found.theta.to_array()
@@ -362,25 +393,90 @@ def _starts(
         theta = np.asarray(found.runs[i].history.thetas[-1], dtype=float)
         if not any(np.allclose(theta, other, atol=1e-6) for other in distinct):
             distinct.append(theta)
-    starts: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = [
-        (best, None, np.asarray(answer.q, dtype=float))
-    ]
+    starts: list[tuple[np.ndarray, np.ndarray | None]] = [(best, np.asarray(answer.q, dtype=float))]
     # The answer's θ with its path from the rest posture (not Drake's polish of it), and
     # every other end.
-    starts += [(theta, None, None) for theta in distinct]
-    # (A path generated about the base turns with joint 1: its placements lie far apart
-    # in yaw, and the program moves θ far from a start, but not from every start.)
-    rng = np.random.default_rng([seed, 21])
-    robot = cost.robot
-    k = 0
-    while len(starts) < count:
+    starts += [(theta, None) for theta in distinct]
+    return starts, distinct
+
+
+class _LaterStarts:
+    """The starts after the first ones, in turn: a θ drawn in the bounds (its path
+    from the rest posture), then :data:`FIRST_POSTURES` random first-frame postures at
+    the θ of the unsolved program answer that came nearest to meeting the
+    constraints (none yet: the search's ends in turn), of which the caller keeps the
+    one whose batched path is nearest (:func:`_nearest_path`).
+
+    Why the program's ends: SNOPT finds the placement before the posture. On B*'s
+    64-waypoint UR10e path #0 (every step drawn up to the bound, so only the
+    generating placement and its turns about the base meet it), from 6 starts
+    0.1–0.85 m off the generating placement on the generating path's branch it
+    ended within 3.5 cm of it 4 times (solved twice); from the batched path of the
+    rest posture, started up to 0.1 m off, within 1.5 cm, unsolved (another branch of
+    the 6-DoF arm's inverse kinematics). From 16 random first postures at one such
+    end, one solved (BUILD_NOTES, session 13). At the search's own answer, 0.65 m
+    away, the batched paths of 24 random first postures reached at most 15 of the
+    64 frames.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        bounds: PlacementBounds,
+        distinct: list[np.ndarray],
+        seed: int,
+        postures: int = FIRST_POSTURES,
+    ) -> None:
+        self._robot = robot
+        self._postures = postures
+        self._bounds = bounds
+        self._distinct = distinct
+        self._rng = np.random.default_rng([seed, 21])
+        self._nearest: tuple[float, np.ndarray] | None = None
+        self._k = 0
+
+    def unsolved(self, theta: np.ndarray, violation: float) -> None:
+        """Note an unsolved answer's θ [m, m, rad] and its violation (see
+        :meth:`PathProgram.violation`)."""
+        if math.isfinite(violation) and (self._nearest is None or violation < self._nearest[0]):
+            self._nearest = (violation, self._bounds.project(theta))
+
+    def next(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """θ [m, m, rad] and the first-frame postures to choose from (K, n) [rad]
+        (None: the path from the rest posture)."""
+        k = self._k
+        self._k += 1
         if k % 2 == 0:
-            starts.append((rng.uniform(bounds.lower, bounds.upper), None, None))
-        else:
-            first = robot.random_positions(rng)  # (a joint without limits: within ±π)
-            starts.append((distinct[(k // 2) % len(distinct)], first, None))
-        k += 1
-    return starts[:count]
+            return self._rng.uniform(self._bounds.lower, self._bounds.upper), None
+        # (A joint without limits: within ±π.)
+        firsts = self._robot.random_positions(self._rng, self._postures)
+        if self._nearest is not None:
+            return self._nearest[1], firsts
+        return self._distinct[(k // 2) % len(self._distinct)], firsts
+
+
+def _nearest_path(
+    cost: PlacementCost, program: PathProgram, theta: np.ndarray, firsts: np.ndarray
+) -> np.ndarray:
+    """Of the batched paths at θ [m, m, rad] from each first posture (K, n) [rad], the
+    one (N, n) [rad] nearest to meeting the program's constraints."""
+    best: tuple[float, np.ndarray] | None = None
+    for first in firsts:
+        path = cost.evaluate(theta, q_init=first, backend="batch").ik
+        assert path is not None
+        violation = program.violation(theta, path.q)
+        violation = violation if math.isfinite(violation) else math.inf
+        if best is None or violation < best[0]:
+            best = (violation, np.asarray(path.q, dtype=float))
+    assert best is not None
+    return best[1]
+
+
+def postures_for(num_frames: int) -> int:
+    """The random first postures a later start chooses from on a path of ``num_frames``
+    frames: :data:`FIRST_POSTURES` at :data:`STARTS_FRAMES` frames or more, in
+    proportion for fewer, at least 1."""
+    return max(1, FIRST_POSTURES * min(num_frames, STARTS_FRAMES) // STARTS_FRAMES)
 
 
 def starts_for(path_starts: int, num_frames: int) -> int:
@@ -431,14 +527,23 @@ def repair_with_path_program(
     best_key = current.key()
     won: tuple[int, Placement, CostBreakdown, Requirements] | None = None
     tried = 0
-    for index, (theta0, first, q0) in enumerate(_starts(cost, found, bounds, count, scenario.seed)):
+    first_starts, distinct = _starts(found)
+    later = _LaterStarts(cost.robot, bounds, distinct, scenario.seed,
+                         postures_for(cost.num_frames))  # fmt: skip
+    for index in range(count):
         tried = index + 1
+        if index < len(first_starts):
+            theta0, q0 = first_starts[index]
+        else:
+            theta0, firsts = later.next()
+            q0 = None if firsts is None else _nearest_path(cost, program, theta0, firsts)
         if q0 is None:
-            path = cost.evaluate(theta0, q_init=first, backend="batch").ik
+            path = cost.evaluate(theta0, backend="batch").ik
             assert path is not None
             q0 = path.q
         answer = program.solve(theta0, q0)
         if not answer.solved:
+            later.unsolved(answer.theta, program.violation(answer.theta, answer.q))
             continue
         theta = Placement.from_array(bounds.project(answer.theta))
         final = measured_at(cost, theta, answer.q)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from tqdm.auto import tqdm
 
-from drake_collab.batch import compiled
+from drake_collab.batch import compiled, compiled_path
 from drake_collab.cost.breakdown import CostBreakdown
 from drake_collab.exceptions import (
     DrakeCollabError,
@@ -172,7 +172,9 @@ def _restarts_in_processes(
     A worker killed by the operating system (out of memory, a crash in native
     code) breaks the pool: that is an error here, never a hang.
     """
-    compiled.warm_up()  # the workers inherit the compiled IK loop through the fork
+    # The workers inherit the compiled IK loops (per frame, smooth path) through the fork.
+    compiled.warm_up()
+    compiled_path.warm_up_path()
     context = multiprocessing.get_context("fork")
     runs: list[RestartRun | None] = [None] * len(starts)
     with ProcessPoolExecutor(
