@@ -358,6 +358,29 @@ def _arg(x: npt.ArrayLike, dtype: type = float) -> np.ndarray:
     return np.require(x, dtype, ["C", "W"])
 
 
+def _kernel_args(
+    chain: KinematicChain, R_t: np.ndarray | None, w: _Weights
+) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[float, float, float]]:
+    """The kernels' chain tuple (link transforms, base, axes, limits), the target
+    rotations (a dummy where there are none) and the weights (w_p, w_o, w_r): what
+    both compiled loops (per frame, smooth path) pass in."""
+    kinematics = tuple(_arg(M[..., 0]) for M in chain._M) + (
+        _arg(chain._T_base[..., 0]), _arg(chain.axes), _arg(chain.lower_limits),
+        _arg(chain.upper_limits),
+    )  # fmt: skip
+    R = _arg(R_t) if R_t is not None else np.zeros((3, 3, 1))
+    return kinematics, R, (float(w.position), float(w.orientation), float(w.rest))
+
+
+def one_joint_chain() -> KinematicChain:
+    """The smallest chain, one revolute joint: what the warm-ups compile with."""
+    return KinematicChain(
+        revolute=[True], axes=[[0.0, 0.0, 1.0]], R_base=np.eye(3), p_base=np.zeros(3),
+        R_links=[np.eye(3)], p_links=[[0.1, 0.0, 0.0]], lower_limits=[-1.0],
+        upper_limits=[1.0], rest_posture=[0.0],
+    )  # fmt: skip
+
+
 def levenberg_marquardt_compiled(
     chain: KinematicChain,
     p_t: np.ndarray,
@@ -403,17 +426,12 @@ def levenberg_marquardt_compiled(
         )
     if max_step is not None and not max_step > 0:
         raise InvalidInputError(f"max_step must be > 0 [rad or m] or None, got {max_step}")
-    kinematics = tuple(_arg(M[..., 0]) for M in chain._M) + (
-        _arg(chain._T_base[..., 0]), _arg(chain.axes), _arg(chain.lower_limits),
-        _arg(chain.upper_limits),
-    )  # fmt: skip
-    R = _arg(R_t) if R_t is not None else np.zeros((3, 3, 1))
+    kinematics, R, weights = _kernel_args(chain, R_t, w)
     tol_p, tol_a = stop_tolerances if stop_tolerances is not None else (0.0, 0.0)
     # (max_step 0.0 encodes None: no trust region.)
     settings = (int(max_iterations), float(tolerance), float(damping),
                 0.0 if max_step is None else float(max_step), HESSIAN_MODES[hessian],
                 stop_tolerances is not None, float(tol_p), float(tol_a))  # fmt: skip
-    weights = (float(w.position), float(w.orientation), float(w.rest))
     q_out, f, iterations, converged = _solve_frames(
         kinematics, _arg(chain.revolute, np.bool_), _arg(p_t), R, R_t is not None, _arg(q),
         _arg(q_rest), weights, settings,
@@ -426,11 +444,7 @@ def warm_up() -> None:
     worker processes then inherit the machine code instead of each compiling it
     (measured: ~20–25 s a process with a cold cache; every call compiles to this one
     specialisation, :func:`_arg`). Cheap once loaded (~0.5 ms; ~0.5 s from the cache)."""
-    one = KinematicChain(
-        revolute=[True], axes=[[0.0, 0.0, 1.0]], R_base=np.eye(3), p_base=np.zeros(3),
-        R_links=[np.eye(3)], p_links=[[0.1, 0.0, 0.0]], lower_limits=[-1.0],
-        upper_limits=[1.0], rest_posture=[0.0],
-    )  # fmt: skip
+    one = one_joint_chain()
     target, start = np.array([[0.1], [0.0], [0.0]]), np.zeros((1, 1))
     weights = _Weights(1.0, 1.0, 1e-4)
     levenberg_marquardt_compiled(one, target, np.eye(3)[..., None], start, start, weights, 1,

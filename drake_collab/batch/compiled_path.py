@@ -32,9 +32,11 @@ from drake_collab.batch.compiled import (
     _derivatives,
     _forward,
     _jacobian,
+    _kernel_args,
     _lower_solve,
     _objective,
     _upper_solve,
+    one_joint_chain,
 )
 from drake_collab.batch.objective import _Weights
 
@@ -302,17 +304,12 @@ def smooth_path_compiled(
     Returns:
         (Q (N, n) [rad or m], iterations, converged).
     """
-    kinematics = tuple(_arg(M[..., 0]) for M in chain._M) + (
-        _arg(chain._T_base[..., 0]), _arg(chain.axes), _arg(chain.lower_limits),
-        _arg(chain.upper_limits),
-    )  # fmt: skip
-    R = _arg(R_t) if R_t is not None else np.zeros((3, 3, 1))
+    kinematics, R, weights = _kernel_args(chain, R_t, w)
     Q = _arg(np.array(Q, dtype=float))
     coupling = (float(smoothness), -1.0 if step_bound is None else float(step_bound),
                 float(step_weight))  # fmt: skip
     settings = (int(max_iterations), float(tolerance), float(damping),
                 0.0 if max_step is None else float(max_step))  # fmt: skip
-    weights = (float(w.position), float(w.orientation), float(w.rest))
     iterations, converged = _solve_path(
         kinematics, _arg(chain.revolute, np.bool_), _arg(p_t), R, R_t is not None, Q,
         _arg(rest), weights, coupling, settings,
@@ -323,11 +320,7 @@ def smooth_path_compiled(
 def warm_up_path() -> None:
     """Compile the loop (or load it from numba's cache) in this process now, as
     :func:`drake_collab.batch.compiled.warm_up` does for the per-frame loop."""
-    one = KinematicChain(
-        revolute=[True], axes=[[0.0, 0.0, 1.0]], R_base=np.eye(3), p_base=np.zeros(3),
-        R_links=[np.eye(3)], p_links=[[0.1, 0.0, 0.0]], lower_limits=[-1.0],
-        upper_limits=[1.0], rest_posture=[0.0],
-    )  # fmt: skip
+    one = one_joint_chain()
     targets = np.array([[0.1, 0.1], [0.0, 0.0], [0.0, 0.0]])
     rotations = np.repeat(np.eye(3)[..., None], 2, axis=2)
     start = np.zeros((2, 1))

@@ -461,9 +461,9 @@ def _nearest_path(
     """Of the batched paths at θ [m, m, rad] from each first posture (K, n) [rad], the
     one (N, n) [rad] nearest to meeting the program's constraints."""
     best: tuple[float, np.ndarray] | None = None
+    placed = cost.placed(Placement.from_array(theta))  # (once: only the IK differs)
     for first in firsts:
-        path = cost.evaluate(theta, q_init=first, backend="batch").ik
-        assert path is not None
+        path = cost.solve_ik(placed, q_init=first, backend="batch")
         violation = program.violation(theta, path.q)
         violation = violation if math.isfinite(violation) else math.inf
         if best is None or violation < best[0]:
